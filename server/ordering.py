@@ -46,6 +46,8 @@ from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numpy as np
+
 from worldgen.coords import CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE, ChunkCoord
 
 __all__ = [
@@ -126,17 +128,27 @@ def priority_key(offset: Offset, direction: Direction | None) -> PriorityKey:
 
 @lru_cache(maxsize=64)
 def ordered_offsets(radius: int, vradius: int, direction: Direction | None) -> tuple[Offset, ...]:
-    """All offsets of the cylinder, in priority order (cached: clients reuse a few shapes)."""
-    r2 = radius * radius
-    offsets = [
-        (dx, dy, dz)
-        for dx in range(-radius, radius + 1)
-        for dz in range(-radius, radius + 1)
-        if dx * dx + dz * dz <= r2
-        for dy in range(-vradius, vradius + 1)
-    ]
-    offsets.sort(key=lambda o: priority_key(o, direction))
-    return tuple(offsets)
+    """All offsets of the cylinder, in priority order (cached: clients reuse a few shapes).
+
+    Vectorised with numpy (a radius-16 region has ~7,000 offsets and a moving client changes its
+    direction all the time); elementwise IEEE arithmetic in the same order as :func:`priority_key`,
+    so the order equals sorting by that key.
+    """
+    h = np.arange(-radius, radius + 1, dtype=np.int64)
+    v = np.arange(-vradius, vradius + 1, dtype=np.int64)
+    dx, dy, dz = (a.ravel() for a in np.meshgrid(h, v, h, indexing="ij"))
+    keep = dx * dx + dz * dz <= radius * radius
+    dx, dy, dz = dx[keep], dy[keep], dz[keep]
+    ring = (np.maximum(np.maximum(np.abs(dx), np.abs(dy)), np.abs(dz)) > RING_RADIUS).astype(np.int64)
+    d2 = dx * dx + dy * dy + dz * dz
+    dist = np.sqrt(d2.astype(np.float64))
+    if direction is not None:
+        dot = dx * direction[0] + dy * direction[1] + dz * direction[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cos = np.clip(dot / dist, -1.0, 1.0)
+        dist = np.where(d2 > 0, dist * (1.0 - DIRECTION_WEIGHT * cos), dist)
+    idx = np.lexsort((dz, dx, dy, d2, dist, ring))  # last key is the primary one
+    return tuple(zip(dx[idx].tolist(), dy[idx].tolist(), dz[idx].tolist(), strict=True))
 
 
 def _in_world(cx: int, cy: int, cz: int) -> bool:

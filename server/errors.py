@@ -1,0 +1,122 @@
+"""Service exceptions and the handlers that turn every expected error into a JSON 4xx/503.
+
+Every error body has the same shape, ``{"detail": "<message>", "field": "<name>" | null}``; for a
+validation error ``field`` names the offending parameter (``"seed"``, ``"cx"``, ``"layout"``, ...) and
+``detail`` starts with it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from worldgen.errors import WorldgenError
+
+__all__ = [
+    "BuildFailed",
+    "BuildTimeout",
+    "ErrorBody",
+    "Overloaded",
+    "ServiceUnavailable",
+    "WorkerCrashed",
+    "field_of_loc",
+    "install_error_handlers",
+]
+
+log = logging.getLogger("server.errors")
+
+
+class ServiceUnavailable(Exception):
+    """The service cannot take this job now; retry after ``retry_after`` seconds (503)."""
+
+    def __init__(self, message: str, retry_after: float = 1.0) -> None:
+        super().__init__(message)
+        self.message = message
+        self.retry_after = retry_after
+
+
+class Overloaded(ServiceUnavailable):
+    """The job queue is full: raised at once, nothing was queued."""
+
+
+class BuildTimeout(ServiceUnavailable):
+    """The job did not finish within the job timeout."""
+
+
+class WorkerCrashed(ServiceUnavailable):
+    """A worker process died (twice) while building the job."""
+
+
+class BuildFailed(Exception):
+    """The library raised an unexpected exception in a worker (a bug: 500)."""
+
+
+class ErrorBody(BaseModel):
+    """The JSON body of every error response."""
+
+    detail: str
+    field: str | None = None
+
+
+_LOC_SOURCES = {"path", "query", "header", "cookie", "body"}
+
+
+def field_of_loc(loc: tuple[int | str, ...] | list[int | str]) -> str | None:
+    """The parameter name in a pydantic/FastAPI error location (``("path", "cx")`` -> ``"cx"``)."""
+    names = [str(p) for p in loc if not isinstance(p, int)]
+    if names and names[0] in _LOC_SOURCES:
+        names = names[1:]
+    return ".".join(names) or None
+
+
+def _error(
+    status: int, detail: str, field: str | None, headers: dict[str, str] | None = None
+) -> JSONResponse:
+    return JSONResponse({"detail": detail, "field": field}, status_code=status, headers=headers)
+
+
+async def _validation_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    errors = exc.errors()
+    if not errors:
+        return _error(422, "invalid request", None)
+    first = errors[0]
+    field = field_of_loc(tuple(first.get("loc", ())))
+    msg = str(first.get("msg", "invalid value"))
+    others = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    return _error(422, f"{field}: {msg}{others}" if field else msg + others, field)
+
+
+async def _worldgen_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, WorldgenError)
+    return _error(422, str(exc), exc.field)
+
+
+async def _unavailable_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, ServiceUnavailable)
+    retry = str(max(1, math.ceil(exc.retry_after)))
+    return _error(503, exc.message, None, {"Retry-After": retry})
+
+
+async def _http_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)
+    return _error(exc.status_code, str(exc.detail), None, dict(exc.headers or {}))
+
+
+async def _failed_handler(request: Request, exc: Exception) -> JSONResponse:
+    log.error("chunk build failed: %s", exc)
+    return _error(500, "internal error while building the chunk", None)
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    app.add_exception_handler(RequestValidationError, _validation_handler)
+    app.add_exception_handler(WorldgenError, _worldgen_handler)
+    app.add_exception_handler(ServiceUnavailable, _unavailable_handler)
+    app.add_exception_handler(StarletteHTTPException, _http_handler)
+    app.add_exception_handler(BuildFailed, _failed_handler)

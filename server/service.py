@@ -1,0 +1,204 @@
+"""ChunkService: the one interface the routes (HTTP, stream, WebSocket) use to get chunk bytes.
+
+::
+
+    route -> ChunkService.mesh/voxels -> ResponseCache (hit: done)
+                                      -> WorkerPool.run (single-flight, bounded queue, timeout)
+                                         -> worker process: fill -> mesh -> encode -> bytes
+                                      -> ResponseCache.put
+
+Exceptions a caller must expect (all map to HTTP responses in :mod:`server.errors`)::
+
+    ServiceUnavailable            503 + Retry-After
+    ├── Overloaded                the job queue is full; raised at once, nothing was queued
+    ├── BuildTimeout              the job did not finish within ``job_timeout``
+    └── WorkerCrashed             a worker died twice while building this job
+    worldgen.errors.WorldgenError 422 naming the field (bad seed, coordinate, option)
+
+Concurrency contract for streaming callers: keep at most ``service.capacity`` misses outstanding
+(``capacity`` = workers + queue_limit), otherwise later requests get :class:`Overloaded`.
+Cancelling an awaiting coroutine withdraws it from the job; a job nobody waits for any more is
+removed from the queue before a worker starts it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import gzip
+import hashlib
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+from . import worker
+from .errors import BuildTimeout, Overloaded, ServiceUnavailable, WorkerCrashed
+
+if TYPE_CHECKING:
+    from worldgen.coords import ChunkCoord
+
+    from .cache import ResponseCache
+    from .metrics import Metrics
+    from .pool import WorkerPool
+
+__all__ = [
+    "Body",
+    "BuildTimeout",
+    "ChunkService",
+    "Encoding",
+    "MeshOptions",
+    "Overloaded",
+    "ServiceUnavailable",
+    "WorkerCrashed",
+    "variant_etag",
+]
+
+Encoding = Literal["identity", "gzip", "zstd"]
+
+
+@dataclass(frozen=True)
+class MeshOptions:
+    """Mesh options; the defaults are the library's defaults."""
+
+    layout: Literal["compact", "standard"] = "compact"
+    ao: Literal[3, 4] = 4
+    mesher: Literal["culled", "greedy"] = "culled"
+
+
+@dataclass(frozen=True)
+class Body:
+    """The identity (uncompressed) bytes of one wire payload and its strong ETag (quoted)."""
+
+    data: bytes
+    etag: str
+
+
+def variant_etag(etag: str, encoding: Encoding) -> str:
+    """The strong ETag of a content-coded variant: ``"abc"`` -> ``"abc-gzip"`` (identity unchanged)."""
+    if encoding == "identity":
+        return etag
+    return f'{etag[:-1]}-{encoding}"'
+
+
+def _versions() -> tuple[int, int]:
+    from worldgen.version import GENERATOR_VERSION
+
+    try:
+        from worldgen.wire import FORMAT_VERSION
+    except ImportError:  # the wire module has not landed yet: version 1 is the documented one
+        FORMAT_VERSION = 1
+    return int(GENERATOR_VERSION), int(FORMAT_VERSION)
+
+
+class ChunkService:
+    """Chunk bytes by (seed, coordinate, options): cached, single-flight, built in the pool."""
+
+    def __init__(
+        self,
+        pool: WorkerPool,
+        cache: ResponseCache,
+        metrics: Metrics,
+        *,
+        gzip_level: int = 6,
+        zstd_level: int = 3,
+    ) -> None:
+        self._pool = pool
+        self._cache = cache
+        self._metrics = metrics
+        self._gzip_level = gzip_level
+        self._zstd_level = zstd_level
+        self._versions = _versions()
+
+    # -- identity -----------------------------------------------------------------------------
+    def _etag(self, *key: object) -> str:
+        gen, fmt = self._versions
+        digest = hashlib.blake2b(repr(key).encode(), digest_size=12).hexdigest()
+        return f'"g{gen}f{fmt}-{digest}"'
+
+    def mesh_etag(self, seed: int, coord: ChunkCoord, opts: MeshOptions) -> str:
+        """The ETag :meth:`mesh` would return, without building anything (for If-None-Match)."""
+        return self._etag("mesh", seed, tuple(coord), opts.layout, opts.ao, opts.mesher)
+
+    def voxels_etag(self, seed: int, coord: ChunkCoord, padding: int) -> str:
+        return self._etag("voxels", seed, tuple(coord), padding)
+
+    def column_etag(self, seed: int, x: int, z: int) -> str:
+        return self._etag("column", seed, x, z)
+
+    def map_etag(self, seed: int, x0: int, z0: int, width: int, height: int, scale: int) -> str:
+        return self._etag("map", seed, x0, z0, width, height, scale)
+
+    # -- bodies -------------------------------------------------------------------------------
+    async def mesh(self, seed: int, coord: ChunkCoord, opts: MeshOptions) -> Body:
+        """The encoded mesh (wire format), byte-identical to ``World(seed).chunk_mesh(...)``."""
+        etag = self.mesh_etag(seed, coord, opts)
+        return await self._get(
+            "mesh", etag, worker.build_mesh, seed, tuple(coord), opts.layout, opts.ao, opts.mesher
+        )
+
+    async def voxels(self, seed: int, coord: ChunkCoord, padding: int) -> Body:
+        """The encoded block ids of a chunk (``padding`` 0: 32^3, 1: 34^3)."""
+        etag = self.voxels_etag(seed, coord, padding)
+        return await self._get("voxels", etag, worker.build_voxels, seed, tuple(coord), padding)
+
+    async def column(self, seed: int, x: int, z: int) -> Body:
+        """The JSON description of one column (biome, height, climate)."""
+        etag = self.column_etag(seed, x, z)
+        return await self._get("column", etag, worker.build_column, seed, x, z)
+
+    async def map_png(self, seed: int, x0: int, z0: int, width: int, height: int, scale: int) -> Body:
+        """A PNG preview map."""
+        etag = self.map_etag(seed, x0, z0, width, height, scale)
+        return await self._get("map", etag, worker.build_map, seed, x0, z0, width, height, scale)
+
+    async def _get(self, kind: str, etag: str, fn: Any, *args: Any) -> Body:
+        body = self._cache.get(etag)
+        if body is not None:
+            self._metrics.cache_hits.labels(kind).inc()
+            return body
+        self._metrics.cache_misses.labels(kind).inc()
+        data, timings = await self._pool.run(etag, fn, *args)
+        for stage, seconds in timings:
+            self._metrics.build_seconds.labels(stage).observe(seconds)
+        body = Body(data, etag)
+        self._cache.put(body)
+        return body
+
+    async def encoded(self, body: Body, encoding: Encoding) -> bytes:
+        """``body`` in a content coding; each variant is computed once (off the loop) and cached."""
+        if encoding == "identity":
+            return body.data
+        cached = self._cache.get_variant(body.etag, encoding)
+        if cached is not None:
+            return cached
+        data = await asyncio.to_thread(self._compress, body.data, encoding)
+        self._cache.put_variant(body.etag, encoding, data)
+        return data
+
+    def _compress(self, data: bytes, encoding: Encoding) -> bytes:
+        if encoding == "gzip":
+            return gzip.compress(data, compresslevel=self._gzip_level, mtime=0)
+        import zstandard
+
+        return bytes(zstandard.ZstdCompressor(level=self._zstd_level).compress(data))
+
+    # -- state --------------------------------------------------------------------------------
+    def queue_depth(self) -> int:
+        """Jobs waiting for a worker (not yet started)."""
+        return self._pool.queue_depth()
+
+    def in_flight(self) -> int:
+        """Jobs running in a worker."""
+        return self._pool.running()
+
+    @property
+    def capacity(self) -> int:
+        """Misses that can be outstanding at once before :class:`Overloaded` (workers + queue limit)."""
+        return self._pool.capacity
+
+    @property
+    def workers(self) -> int:
+        return self._pool.workers
+
+    @property
+    def ready(self) -> bool:
+        """True once every pool worker has run its initializer (kernels compiled/loaded)."""
+        return self._pool.ready

@@ -1,0 +1,75 @@
+"""Service settings, read from the environment (prefix ``WORLDGEN_``) by pydantic-settings.
+
+``WORLDGEN_CORS_ORIGINS`` takes a comma-separated list (``https://a.example,https://b.example``) or a
+JSON list. Settings are created by the caller (CLI, tests) and passed to ``create_app``; nothing reads
+the environment at import time.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+__all__ = ["Settings"]
+
+
+def _default_workers() -> int:
+    return os.cpu_count() or 1
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="WORLDGEN_", extra="ignore", frozen=True)
+
+    # -- network ------------------------------------------------------------------------------
+    host: str = Field("127.0.0.1", description="Interface to listen on")
+    port: int = Field(8000, ge=0, le=65535, description="TCP port (0: any free port)")
+    cors_origins: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="Origins allowed by CORS (none by default)"
+    )
+
+    # -- pool ---------------------------------------------------------------------------------
+    workers: int = Field(default_factory=_default_workers, ge=1, le=256, description="Pool processes")
+    queue_limit: int = Field(256, ge=0, description="Jobs that may wait for a worker before 503")
+    job_timeout: float = Field(30.0, gt=0, description="Seconds a single build may take before 503")
+    start_method: Literal["spawn", "forkserver"] = Field("spawn", description="multiprocessing start method")
+    numba_cache_dir: str | None = Field(
+        None, description="NUMBA_CACHE_DIR for the workers (default: inherit the environment)"
+    )
+    build_delay: float = Field(
+        0.0, ge=0, description="Testing only: seconds every pool job sleeps before building"
+    )
+
+    # -- responses ----------------------------------------------------------------------------
+    cache_bytes: int = Field(256 * 1024 * 1024, ge=0, description="Byte budget of the response cache")
+    gzip_level: int = Field(6, ge=1, le=9)
+    zstd_level: int = Field(3, ge=1, le=22)
+    max_map_size: int = Field(1024, ge=16, le=4096, description="Largest map.png width or height (pixels)")
+    max_map_scale: int = Field(16, ge=1, le=256, description="Largest map.png scale (voxels per pixel)")
+
+    # -- streaming (owned by the stream/WS routes) --------------------------------------------
+    max_radius: int = Field(8, ge=0, le=32, description="Largest stream/WS radius in chunks")
+    # Stream/WS limits go here (e.g. ws_max_in_flight, stream_max_chunks).
+
+    # -- logging ------------------------------------------------------------------------------
+    log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
+    json_logs: bool = False
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _split_origins(cls, value: Any) -> Any:
+        if isinstance(value, str):
+            text = value.strip()
+            if text.startswith("["):
+                import json
+
+                return json.loads(text)
+            return [o.strip() for o in text.split(",") if o.strip()]
+        return value
+
+    @field_validator("log_level", mode="before")
+    @classmethod
+    def _lower_level(cls, value: Any) -> Any:
+        return value.lower() if isinstance(value, str) else value

@@ -1,0 +1,152 @@
+"""Code that runs inside the pool's worker processes.
+
+The initializer sets ``NUMBA_NUM_THREADS=1`` *before* numba is imported (numba's threading layers
+stall on this VM; parallelism comes from the processes), then compiles or loads every kernel with
+``worldgen.warm_up()`` so that no request pays the JIT, then counts itself ready.
+
+Each job builds a whole chunk (fill -> mesh -> encode) and returns only ``(bytes, stage timings)``.
+Exceptions never cross the process boundary as themselves: a library error comes back as a
+:class:`RemoteError` (always picklable) that the pool turns back into the library's exception type.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import time
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from multiprocessing.sharedctypes import Synchronized
+
+    from worldgen import World
+
+__all__ = [
+    "RemoteError",
+    "Result",
+    "build_column",
+    "build_map",
+    "build_mesh",
+    "build_voxels",
+    "init_worker",
+    "wait_ready",
+]
+
+Timings = tuple[tuple[str, float], ...]
+Result = tuple[bytes, Timings]
+
+_ready: Synchronized[int] | None = None
+_build_delay = 0.0
+
+
+class RemoteError(Exception):
+    """An exception raised in a worker, reduced to text so it always pickles."""
+
+    def __init__(self, kind: str, field: str | None, message: str) -> None:
+        super().__init__(kind, field, message)
+        self.kind = kind
+        self.field = field
+        self.message = message
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (RemoteError, (self.kind, self.field, self.message))
+
+
+def init_worker(ready: Synchronized[int], build_delay: float, numba_cache_dir: str | None) -> None:
+    """Pool initializer: single-threaded numba, kernels warmed, then counted in ``ready``."""
+    global _ready, _build_delay
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+    if numba_cache_dir:
+        os.environ["NUMBA_CACHE_DIR"] = numba_cache_dir
+    import worldgen
+
+    worldgen.warm_up()
+    _build_delay = build_delay
+    _ready = ready
+    with ready.get_lock():
+        ready.value += 1
+
+
+def wait_ready(expected: int, timeout: float) -> int:
+    """Block until ``expected`` workers have initialised (forces the pool to start them all)."""
+    deadline = time.monotonic() + timeout
+    while _ready is not None and _ready.value < expected and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return os.getpid()
+
+
+@functools.lru_cache(maxsize=32)
+def _world(seed: int) -> World:
+    import worldgen
+
+    return worldgen.World(seed)
+
+
+def _guarded(fn: Any) -> Any:
+    @functools.wraps(fn)
+    def run(*args: Any) -> Any:
+        if _build_delay:
+            time.sleep(_build_delay)
+        try:
+            return fn(*args)
+        except Exception as exc:
+            message = str(getattr(exc, "message", exc))
+            raise RemoteError(type(exc).__name__, getattr(exc, "field", None), message) from None
+    return run
+
+
+@_guarded
+def build_mesh(seed: int, coord: tuple[int, int, int], layout: str, ao: int, mesher: str) -> Result:
+    """Fill the padded chunk, mesh it, encode it; time each stage."""
+    from worldgen import meshing, wire
+
+    world = _world(seed)
+    t0 = time.perf_counter()
+    padded = world.chunk_voxels(*coord, padding=1)
+    t1 = time.perf_counter()
+    mesh = meshing.mesh_chunk(padded, ao=ao, mesher=mesher)
+    t2 = time.perf_counter()
+    data = wire.encode_mesh(mesh, coord, layout=layout)
+    t3 = time.perf_counter()
+    return bytes(data), (("fill", t1 - t0), ("mesh", t2 - t1), ("encode", t3 - t2))
+
+
+@_guarded
+def build_voxels(seed: int, coord: tuple[int, int, int], padding: int) -> Result:
+    from worldgen import wire
+
+    world = _world(seed)
+    t0 = time.perf_counter()
+    blocks = world.chunk_voxels(*coord, padding=padding)
+    t1 = time.perf_counter()
+    data = wire.encode_voxels(blocks, coord, padding=padding)
+    t2 = time.perf_counter()
+    return bytes(data), (("fill", t1 - t0), ("encode", t2 - t1))
+
+
+@_guarded
+def build_column(seed: int, x: int, z: int) -> Result:
+    t0 = time.perf_counter()
+    info = _world(seed).column(x, z).as_dict()
+    data = json.dumps(info, separators=(",", ":"), sort_keys=True).encode()
+    return data, (("column", time.perf_counter() - t0),)
+
+
+@_guarded
+def build_map(seed: int, x0: int, z0: int, width: int, height: int, scale: int) -> Result:
+    t0 = time.perf_counter()
+    data = _world(seed).render_map(x0, z0, width, height, scale=scale)
+    return bytes(data), (("map", time.perf_counter() - t0),)
+
+
+@_guarded
+def sleep_job(seconds: float) -> Result:
+    """Test hook: a job that only takes time."""
+    time.sleep(seconds)
+    return b"", ()
+
+
+def crash_job() -> Result:
+    """Test hook: a job that kills its worker process (as a segfault or the OOM killer would)."""
+    os._exit(3)

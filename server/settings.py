@@ -51,7 +51,20 @@ class Settings(BaseSettings):
 
     # -- streaming (owned by the stream/WS routes) --------------------------------------------
     max_radius: int = Field(8, ge=0, le=32, description="Largest stream/WS radius in chunks")
-    # Stream/WS limits go here (e.g. ws_max_in_flight, stream_max_chunks).
+    # >>> stream/WS limits (owned by server/routes/stream.py and ws.py; see docs/streaming.md)
+    stream_window: int = Field(4, ge=1, le=64, description="Chunk builds in flight per stream or WebSocket")
+    stream_max_chunks: int = Field(10_000, ge=1, description="Largest region (chunks) of one stream or WS")
+    stream_default_vradius: int = Field(4, ge=0, le=32, description="Vertical radius when none is given")
+    stream_max_coords: int = Field(1024, ge=1, description="Most coordinates in one POST /stream body")
+    stream_max_body_bytes: int = Field(65_536, ge=1024, description="Largest POST /stream body")
+    max_streams_per_client: int = Field(4, ge=1, description="Concurrent HTTP streams per client address")
+    max_ws_per_client: int = Field(4, ge=1, description="Concurrent WebSockets per client address")
+    ws_default_window: int = Field(8, ge=1, description="Unacknowledged WS chunk frames by default")
+    ws_max_window: int = Field(64, ge=1, description="Largest WS window a client may ask for")
+    ws_idle_timeout: float = Field(60.0, gt=0, description="Seconds without a client message before close")
+    ws_max_message_bytes: int = Field(4096, ge=256, description="Largest client WS message")
+    ws_replan_interval: float = Field(0.05, ge=0, description="Minimum seconds between WS re-plans")
+    # <<< stream/WS limits
 
     # -- logging ------------------------------------------------------------------------------
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"

@@ -24,46 +24,64 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="WORLDGEN_", extra="ignore", frozen=True)
 
     # -- network ------------------------------------------------------------------------------
-    host: str = Field("127.0.0.1", description="Interface to listen on")
-    port: int = Field(8000, ge=0, le=65535, description="TCP port (0: any free port)")
+    host: str = Field(default="127.0.0.1", description="Interface to listen on")
+    port: int = Field(default=8000, ge=0, le=65535, description="TCP port (0: any free port)")
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Origins allowed by CORS (none by default)"
     )
 
     # -- pool ---------------------------------------------------------------------------------
     workers: int = Field(default_factory=_default_workers, ge=1, le=256, description="Pool processes")
-    queue_limit: int = Field(256, ge=0, description="Jobs that may wait for a worker before 503")
-    job_timeout: float = Field(30.0, gt=0, description="Seconds a single build may take before 503")
-    start_method: Literal["spawn", "forkserver"] = Field("spawn", description="multiprocessing start method")
+    queue_limit: int = Field(default=256, ge=0, description="Jobs that may wait for a worker before 503")
+    job_timeout: float = Field(default=30.0, gt=0, description="Seconds a single build may take before 503")
+    start_method: Literal["spawn", "forkserver"] = Field(
+        default="spawn", description="multiprocessing start method"
+    )
     numba_cache_dir: str | None = Field(
-        None, description="NUMBA_CACHE_DIR for the workers (default: inherit the environment)"
+        default=None, description="NUMBA_CACHE_DIR for the workers (default: inherit the environment)"
     )
     build_delay: float = Field(
-        0.0, ge=0, description="Testing only: seconds every pool job sleeps before building"
+        default=0.0, ge=0, description="Testing only: seconds every pool job sleeps before building"
     )
 
     # -- responses ----------------------------------------------------------------------------
-    cache_bytes: int = Field(256 * 1024 * 1024, ge=0, description="Byte budget of the response cache")
-    gzip_level: int = Field(6, ge=1, le=9)
-    zstd_level: int = Field(3, ge=1, le=22)
-    max_map_size: int = Field(1024, ge=16, le=4096, description="Largest map.png width or height (pixels)")
-    max_map_scale: int = Field(16, ge=1, le=256, description="Largest map.png scale (voxels per pixel)")
+    cache_bytes: int = Field(default=256 * 1024 * 1024, ge=0, description="Byte budget of the response cache")
+    gzip_level: int = Field(default=6, ge=1, le=9)
+    zstd_level: int = Field(default=3, ge=1, le=22)
+    max_map_size: int = Field(
+        default=1024, ge=16, le=4096, description="Largest map.png width or height (pixels)"
+    )
+    max_map_scale: int = Field(
+        default=16, ge=1, le=256, description="Largest map.png scale (voxels per pixel)"
+    )
 
     # -- streaming (owned by the stream/WS routes) --------------------------------------------
-    max_radius: int = Field(8, ge=0, le=32, description="Largest stream/WS radius in chunks")
+    max_radius: int = Field(default=8, ge=0, le=32, description="Largest stream/WS radius in chunks")
     # >>> stream/WS limits (owned by server/routes/stream.py and ws.py; see docs/streaming.md)
-    stream_window: int = Field(4, ge=1, le=64, description="Chunk builds in flight per stream or WebSocket")
-    stream_max_chunks: int = Field(10_000, ge=1, description="Largest region (chunks) of one stream or WS")
-    stream_default_vradius: int = Field(4, ge=0, le=32, description="Vertical radius when none is given")
-    stream_max_coords: int = Field(1024, ge=1, description="Most coordinates in one POST /stream body")
-    stream_max_body_bytes: int = Field(65_536, ge=1024, description="Largest POST /stream body")
-    max_streams_per_client: int = Field(4, ge=1, description="Concurrent HTTP streams per client address")
-    max_ws_per_client: int = Field(4, ge=1, description="Concurrent WebSockets per client address")
-    ws_default_window: int = Field(8, ge=1, description="Unacknowledged WS chunk frames by default")
-    ws_max_window: int = Field(64, ge=1, description="Largest WS window a client may ask for")
-    ws_idle_timeout: float = Field(60.0, gt=0, description="Seconds without a client message before close")
-    ws_max_message_bytes: int = Field(4096, ge=256, description="Largest client WS message")
-    ws_replan_interval: float = Field(0.05, ge=0, description="Minimum seconds between WS re-plans")
+    stream_window: int = Field(
+        default=4, ge=1, le=64, description="Chunk builds in flight per stream or WebSocket"
+    )
+    stream_max_chunks: int = Field(
+        default=10_000, ge=1, description="Largest region (chunks) of one stream or WS"
+    )
+    stream_default_vradius: int = Field(
+        default=4, ge=0, le=32, description="Vertical radius when none is given"
+    )
+    stream_max_coords: int = Field(
+        default=1024, ge=1, description="Most coordinates in one POST /stream body"
+    )
+    stream_max_body_bytes: int = Field(default=65_536, ge=1024, description="Largest POST /stream body")
+    max_streams_per_client: int = Field(
+        default=4, ge=1, description="Concurrent HTTP streams per client address"
+    )
+    max_ws_per_client: int = Field(default=4, ge=1, description="Concurrent WebSockets per client address")
+    ws_default_window: int = Field(default=8, ge=1, description="Unacknowledged WS chunk frames by default")
+    ws_max_window: int = Field(default=64, ge=1, description="Largest WS window a client may ask for")
+    ws_idle_timeout: float = Field(
+        default=60.0, gt=0, description="Seconds without a client message before close"
+    )
+    ws_max_message_bytes: int = Field(default=4096, ge=256, description="Largest client WS message")
+    ws_replan_interval: float = Field(default=0.05, ge=0, description="Minimum seconds between WS re-plans")
     # <<< stream/WS limits
 
     # -- logging ------------------------------------------------------------------------------

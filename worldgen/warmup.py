@@ -1,0 +1,29 @@
+"""Compile (or load from numba's on-disk cache) every kernel before the first real request."""
+
+from __future__ import annotations
+
+import importlib
+
+__all__ = ["warm_up"]
+
+
+def warm_up() -> None:
+    """Run each kernel once on a tiny input so no caller pays the JIT later.
+
+    Call it in every worker process (numba's cache and multiprocessing interact badly, numba#4807:
+    each process must load the kernels itself).
+    """
+    from .world import World
+
+    w = World(0)
+    w.chunk_voxels(0, 0, 0)  # surface path: columns, terrain, ores, trees
+    w.chunk_voxels(0, -20, 0)  # deep path
+    w.column(0, 0)
+    try:  # the mesher and wire format are warmed when present
+        meshing = importlib.import_module("worldgen.meshing")
+    except ImportError:
+        return
+    padded = w.chunk_voxels(0, 0, 0)
+    for ao in (3, 4):
+        for mesher in ("culled", "greedy"):
+            meshing.mesh_chunk(padded, ao=ao, mesher=mesher)

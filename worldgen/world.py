@@ -1,0 +1,175 @@
+"""``World``: the public face of the generator. ``World(seed)`` is cheap; all methods are pure.
+
+Output is a pure function of (``GENERATOR_VERSION``, seed, coordinates, options): no clocks, no
+global state, no dependence on request order, process or thread.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from .biomes import BIOMES
+from .blocks import Block
+from .climate import CLIMATE_NAMES, N_CLIMATE
+from .coords import CHUNK_SIZE, PADDED_SIZE, ChunkCoord, check_chunk_coord, check_column
+from .errors import OptionError
+from .features import TREE_MAX_HEIGHT, place_ores, place_trees
+from .hashing import seed_u64
+from .noise import NoiseTables, make_tables
+from .seeds import seed_to_int
+from .shape import MAX_OVERHANG, MAX_SURFACE_HEIGHT, MIN_SURFACE_HEIGHT
+from .terrain import CAVE_FLOOR, CRUST_SEA, FEATURE_MARGIN, column_grid, fill_terrain
+
+__all__ = ["ColumnInfo", "World"]
+
+Voxels = npt.NDArray[np.uint8]
+
+# Chunks whose padded volume lies wholly above this y are pure air; wholly below DEEP_LIMIT, pure stone
+# plus ores. Both bounds follow from the height function's range, so no noise is needed to decide.
+SKY_LIMIT = int(MAX_SURFACE_HEIGHT + MAX_OVERHANG) + TREE_MAX_HEIGHT + 2
+DEEP_LIMIT = min(CAVE_FLOOR, int(MIN_SURFACE_HEIGHT - MAX_OVERHANG) - CRUST_SEA) - 1
+
+
+@dataclass(frozen=True)
+class ColumnInfo:
+    """What the generator knows about one world column (x, z)."""
+
+    x: int
+    z: int
+    biome: str
+    biome_id: int
+    surface_height: int
+    """y of the first voxel above the ground where there are no overhangs (top solid voxel + 1)."""
+    height: float
+    """The continuous surface height before rounding."""
+    overhang: float
+    temperature: float
+    humidity: float
+    continentalness: float
+    erosion: float
+    weirdness: float
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+@dataclass
+class _Columns:
+    height: npt.NDArray[np.float64]
+    ground: npt.NDArray[np.int64]
+    amp: npt.NDArray[np.float64]
+    biome: npt.NDArray[np.uint8]
+    climate: npt.NDArray[np.float64]
+
+
+def _columns(tables: NoiseTables, x0: int, z0: int, nx: int, nz: int) -> _Columns:
+    n = max(nx, nz)
+    cols = _Columns(
+        np.empty((n, n)), np.empty((n, n), np.int64), np.empty((n, n)), np.empty((n, n), np.uint8),
+        np.empty((n, n, N_CLIMATE)),
+    )
+    column_grid(tables.perm, x0, z0, n, cols.height, cols.ground, cols.amp, cols.biome, cols.climate)
+    return cols
+
+
+class World:
+    """A procedural world named by its seed (a signed 64-bit integer, or a text: see ``seed_to_int``)."""
+
+    def __init__(self, seed: int | str) -> None:
+        self.seed: int = seed_to_int(seed)
+        self._tables = make_tables(self.seed)
+        self._seed_u = seed_u64(self.seed)
+
+    def __repr__(self) -> str:
+        return f"World(seed={self.seed})"
+
+    # -- voxels ---------------------------------------------------------------------------------
+
+    def chunk_voxels(self, cx: int, cy: int, cz: int, padding: int = 1) -> Voxels:
+        """Block ids of chunk (cx, cy, cz) as a C-ordered ``uint8`` array indexed ``[x, y, z]``.
+
+        ``padding=1`` (default) gives the 34^3 padded chunk whose element ``[i, j, k]`` is world voxel
+        ``(32cx - 1 + i, 32cy - 1 + j, 32cz - 1 + k)``; ``padding=0`` the 32^3 interior.
+        """
+        coord = check_chunk_coord(cx, cy, cz)
+        if padding not in (0, 1) or isinstance(padding, bool):
+            raise OptionError("padding", f"must be 0 or 1, got {padding!r}")
+        padded = self._fill_padded(coord)
+        if padding == 0:
+            return np.ascontiguousarray(padded[1:-1, 1:-1, 1:-1])
+        return padded
+
+    def _fill_padded(self, coord: ChunkCoord) -> Voxels:
+        ox, oy, oz = (c - 1 for c in coord.origin)
+        out = np.zeros((PADDED_SIZE,) * 3, dtype=np.uint8)
+        if oy > SKY_LIMIT:
+            return out
+        if oy + PADDED_SIZE - 1 < DEEP_LIMIT:
+            out[...] = Block.STONE
+            place_ores(self._seed_u, ox, oy, oz, out)
+            return out
+        m = FEATURE_MARGIN
+        n = PADDED_SIZE + 2 * m
+        cols = _columns(self._tables, ox - m, oz - m, n, n)
+        t = self._tables
+        fill_terrain(
+            t.perm, t.grad3, self._seed_u, ox, oy, oz,
+            cols.height, cols.ground, cols.amp, cols.biome, cols.climate, m, out,
+        )
+        place_ores(self._seed_u, ox, oy, oz, out)
+        place_trees(self._seed_u, ox, oy, oz, ox - m, oz - m, cols.ground, cols.amp, cols.biome, out)
+        return out
+
+    # -- columns --------------------------------------------------------------------------------
+
+    def column(self, x: int, z: int) -> ColumnInfo:
+        """Biome, surface height and climate of world column (x, z)."""
+        x, z = check_column(x, z)
+        c = _columns(self._tables, x, z, 1, 1)
+        b = int(c.biome[0, 0])
+        clim = {name: float(c.climate[0, 0, i]) for i, name in enumerate(CLIMATE_NAMES)}
+        return ColumnInfo(
+            x=x, z=z, biome=BIOMES[b].name, biome_id=b, surface_height=int(c.ground[0, 0]),
+            height=float(c.height[0, 0]), overhang=float(c.amp[0, 0]), **clim,
+        )
+
+    def columns(self, x0: int, z0: int, size: int) -> dict[str, npt.NDArray[np.generic]]:
+        """Column fields of the ``size x size`` block of columns starting at (x0, z0), index [x, z]:
+        ``biome``, ``surface_height``, ``height``, ``overhang`` and the five climate values."""
+        check_column(x0, z0)
+        if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= 4096:
+            raise OptionError("size", f"must be an integer in 1..4096, got {size!r}")
+        check_column(x0 + size - 1, z0 + size - 1)
+        c = _columns(self._tables, x0, z0, size, size)
+        out: dict[str, npt.NDArray[np.generic]] = {
+            "biome": c.biome, "surface_height": c.ground, "height": c.height, "overhang": c.amp,
+        }
+        for i, name in enumerate(CLIMATE_NAMES):
+            out[name] = c.climate[:, :, i]
+        return out
+
+    # -- previews -------------------------------------------------------------------------------
+
+    def render_map(
+        self,
+        x0: int,
+        z0: int,
+        width: int,
+        height: int,
+        scale: int = 1,
+        *,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> bytes:
+        """A PNG map of the region whose top-left column is (x0, z0): ``width x height`` pixels, each
+        ``scale`` voxels wide, coloured by biome (water by depth) with hill shading. North (-z) is up."""
+        from .preview import render_map
+
+        return render_map(self, x0, z0, width, height, scale, progress=progress)
+
+
+def chunk_size() -> int:
+    return CHUNK_SIZE

@@ -7,7 +7,7 @@ Pipeline for one padded chunk (34^3, origin ``32c - 1``):
 
 1. :func:`column_grid` on the 40x40 footprint (the 34x34 columns plus ``FEATURE_MARGIN`` for trees):
    climate on a 4-voxel lattice, bilinear per column; height, overhang strength, biome.
-2. :func:`fill_terrain`: 3D noise (overhangs, cheese caves, spaghetti caves) on a 4x8x4 lattice,
+2. :func:`fill_terrain`: 3D noise (overhangs, cheese caves, spaghetti caves) on an 8^3 lattice,
    evaluated only where some voxel needs it, interpolated per voxel; then surface blocks by biome,
    water below sea level, ice on frozen seas. Caves keep a solid crust below the surface (thicker
    under water), so the sea never drains into a cave.
@@ -53,7 +53,7 @@ CRUST_LAND = 6
 CRUST_SEA = 10
 FEATURE_MARGIN = 3
 """Largest horizontal reach of a feature (tree crown) from its anchor column."""
-LATTICE_XZ = 4
+LATTICE_XZ = 8
 LATTICE_Y = 8
 DETAIL_FREQ = 1.0 / 24.0
 SNOW_LINE = 175.0  # exposed rock above ``SNOW_LINE - 40 * temperature`` gets snow
@@ -211,9 +211,13 @@ def fill_terrain(
     lx0 = _floor_to(ox, LATTICE_XZ)
     lz0 = _floor_to(oz, LATTICE_XZ)
     ly0 = _floor_to(oy, LATTICE_Y)
+    # The lattice spans every voxel (plus the row above, for exposure). A last lattice line that sits
+    # exactly on the last voxel only ever gets weight 0, so it is allocated (as zeros) but not evaluated.
     nlx = (_floor_to(ox + n - 1, LATTICE_XZ) - lx0) // LATTICE_XZ + 2
     nlz = (_floor_to(oz + n - 1, LATTICE_XZ) - lz0) // LATTICE_XZ + 2
-    nly = (_floor_to(oy + ny, LATTICE_Y) - ly0) // LATTICE_Y + 2  # + the row above, for exposure
+    nly = (_floor_to(oy + ny, LATTICE_Y) - ly0) // LATTICE_Y + 2
+    ex = nlx - 1 if (ox + n - 1) % LATTICE_XZ == 0 else nlx
+    ez = nlz - 1 if (oz + n - 1) % LATTICE_XZ == 0 else nlz
     # lattice fields: 0 cheese, 1 spaghetti a, 2 spaghetti b, 3 overhang
     lat = np.zeros((4, nlx, nly, nlz))
     evaluated = 0
@@ -224,9 +228,9 @@ def fill_terrain(
         if not (need_cave or need_over):
             continue
         fy = float(ly)
-        for ix in range(nlx):
+        for ix in range(ex):
             fx = float(lx0 + LATTICE_XZ * ix)
-            for iz in range(nlz):
+            for iz in range(ez):
                 fz = float(lz0 + LATTICE_XZ * iz)
                 if need_cave:
                     lat[0, ix, iy, iz] = noise3(
@@ -245,6 +249,7 @@ def fill_terrain(
 
     col = np.empty((4, nly))
     solid = np.empty(ny + 1, dtype=np.bool_)
+    eps = 1e-9  # margin for the segment tests below, far above float rounding of the lerp
     for x in range(n):
         wx = ox + x
         i = (wx - lx0) // LATTICE_XZ
@@ -258,7 +263,11 @@ def fill_terrain(
             g = ground[x + margin, z + margin]
             b = int(biome[x + margin, z + margin])
             t = climate[x + margin, z + margin, 0]
+            crust = CRUST_LAND if g > SEA_LEVEL + 2 else CRUST_SEA
+            caves = oy < h - crust and oy + ny > CAVE_FLOOR
             for k in range(4):
+                if (k < 3 and not caves) or (k == 3 and a == 0.0):
+                    continue
                 for iy in range(nly):
                     v0 = lat[k, i, iy, j] + fx * (lat[k, i + 1, iy, j] - lat[k, i, iy, j])
                     v1 = lat[k, i, iy, j + 1] + fx * (lat[k, i + 1, iy, j + 1] - lat[k, i, iy, j + 1])
@@ -275,7 +284,6 @@ def fill_terrain(
                         solid[y] = False
                     else:
                         solid[y] = base + a * _lerp_col(col, 3, ly0, wy) > 0.0
-            crust = CRUST_LAND if g > SEA_LEVEL + 2 else CRUST_SEA
             frozen = BIOME_FROZEN[b]
             for y in range(ny):
                 wy = oy + y
@@ -284,19 +292,11 @@ def fill_terrain(
                         out[x, y, z] = Block.ICE if (frozen and wy == SEA_LEVEL - 1) else Block.WATER
                     else:
                         out[x, y, z] = Block.AIR
-                    continue
-                if wy < h - crust and wy > CAVE_FLOOR:
-                    if _lerp_col(col, 0, ly0, wy) > CHEESE_THRESHOLD:
-                        out[x, y, z] = Block.AIR
-                        continue
-                    if (
-                        abs(_lerp_col(col, 1, ly0, wy)) < SPAGHETTI_WIDTH
-                        and abs(_lerp_col(col, 2, ly0, wy)) < SPAGHETTI_WIDTH
-                    ):
-                        out[x, y, z] = Block.AIR
-                        continue
-                if a == 0.0:
-                    out[x, y, z] = _surface_block(seed, wx, wy, wz, g, b, t)
+                elif a == 0.0:
+                    if g - wy > 16:  # deeper than any surface layer
+                        out[x, y, z] = Block.STONE
+                    else:
+                        out[x, y, z] = _surface_block(seed, wx, wy, wz, g, b, t)
                 elif not solid[y + 1]:  # exposed mountain surface
                     if wy > SNOW_LINE - 40.0 * t:
                         out[x, y, z] = Block.SNOW
@@ -306,4 +306,35 @@ def fill_terrain(
                         out[x, y, z] = Block.STONE
                 else:
                     out[x, y, z] = Block.STONE
+            if not caves:
+                continue
+            # Caves: a voxel is carved when cheese > threshold or both spaghetti fields are near 0.
+            # Values are linear in y between lattice rows, so a whole segment is skipped when its end
+            # values rule both out; voxels that remain are tested exactly as one by one.
+            for iy in range(nly - 1):
+                ya = max(ly0 + LATTICE_Y * iy, oy)
+                yb = min(ly0 + LATTICE_Y * (iy + 1), oy + ny)
+                if ya >= yb:
+                    continue
+                cheese = max(col[0, iy], col[0, iy + 1]) > CHEESE_THRESHOLD - eps
+                sa0 = col[1, iy]
+                sa1 = col[1, iy + 1]
+                sb0 = col[2, iy]
+                sb1 = col[2, iy + 1]
+                wlim = SPAGHETTI_WIDTH + eps
+                spag = not ((sa0 > wlim and sa1 > wlim) or (sa0 < -wlim and sa1 < -wlim)) and not (
+                    (sb0 > wlim and sb1 > wlim) or (sb0 < -wlim and sb1 < -wlim)
+                )
+                if not (cheese or spag):
+                    continue
+                for wy in range(ya, yb):
+                    y = wy - oy
+                    if not solid[y] or not (wy < h - crust and wy > CAVE_FLOOR):
+                        continue
+                    if (cheese and _lerp_col(col, 0, ly0, wy) > CHEESE_THRESHOLD) or (
+                        spag
+                        and abs(_lerp_col(col, 1, ly0, wy)) < SPAGHETTI_WIDTH
+                        and abs(_lerp_col(col, 2, ly0, wy)) < SPAGHETTI_WIDTH
+                    ):
+                        out[x, y, z] = Block.AIR
     return evaluated

@@ -1,0 +1,127 @@
+"""Preview maps: a picture of a region, for people who would rather look than read.
+
+Each pixel samples one column: land takes its biome's colour, shaded by the slope towards the
+north-west light; water is coloured by depth; ground above the snow line is white. The samples use
+the very same column kernel as chunk generation, so the map matches the voxels.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from .biomes import BIOME_COLORS
+from .climate import N_CLIMATE
+from .coords import VOXEL_XZ_LIMIT
+from .errors import OptionError
+from .png import encode_png
+from .terrain import SEA_LEVEL, SNOW_LINE, column_grid
+
+if TYPE_CHECKING:
+    from .world import World
+
+__all__ = ["MAX_MAP_PIXELS", "MAX_MAP_SCALE", "MAX_MAP_SIDE", "render_map", "sample_columns"]
+
+MAX_MAP_SIDE = 4096
+MAX_MAP_PIXELS = 4096 * 4096
+MAX_MAP_SCALE = 256
+
+
+@njit(cache=True)
+def sample_columns(
+    perm: npt.NDArray[np.int64],
+    x0: int,
+    z0: int,
+    width: int,
+    rows: int,
+    scale: int,
+    height: npt.NDArray[np.float64],
+    ground: npt.NDArray[np.int64],
+    biome: npt.NDArray[np.uint8],
+    temperature: npt.NDArray[np.float64],
+) -> None:
+    """Column fields at (x0 + i*scale, z0 + j*scale) for j < rows, i < width; arrays indexed [j, i]."""
+    h1 = np.empty((1, 1))
+    g1 = np.empty((1, 1), dtype=np.int64)
+    a1 = np.empty((1, 1))
+    b1 = np.empty((1, 1), dtype=np.uint8)
+    c1 = np.empty((1, 1, N_CLIMATE))
+    for j in range(rows):
+        for i in range(width):
+            column_grid(perm, x0 + i * scale, z0 + j * scale, 1, h1, g1, a1, b1, c1)
+            height[j, i] = h1[0, 0]
+            ground[j, i] = g1[0, 0]
+            biome[j, i] = b1[0, 0]
+            temperature[j, i] = c1[0, 0, 0]
+
+
+def _check_int(field: str, value: object, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise OptionError(field, f"must be an integer in {lo}..{hi}, got {value!r}")
+    return value
+
+
+def _colorize(
+    height: npt.NDArray[np.float64],
+    ground: npt.NDArray[np.int64],
+    biome: npt.NDArray[np.uint8],
+    temperature: npt.NDArray[np.float64],
+    scale: int,
+) -> npt.NDArray[np.uint8]:
+    rgb = BIOME_COLORS[biome].astype(np.float64)
+    # Hill shading: light from the north-west; slope per voxel so the look does not depend on scale.
+    dzdx = np.zeros_like(height)
+    dzdx[:, 1:] = height[:, 1:] - height[:, :-1]
+    dzdz = np.zeros_like(height)
+    dzdz[1:, :] = height[1:, :] - height[:-1, :]
+    shade = np.clip(1.0 - 0.5 * (dzdx + dzdz) / scale, 0.55, 1.45)
+    snow = (ground - 1 > SNOW_LINE - 40.0 * temperature)[..., None]
+    rgb = np.where(snow, 245.0, rgb) * shade[..., None]
+    # Height tint on land: brighter higher up.
+    rgb *= (0.85 + 0.3 * np.clip(height / 200.0, 0.0, 1.0))[..., None]
+    water = ground <= SEA_LEVEL
+    depth = np.clip((SEA_LEVEL - height) / 70.0, 0.0, 1.0)[..., None]
+    water_rgb = (1.0 - depth) * np.array([70.0, 130.0, 230.0]) + depth * np.array([15.0, 30.0, 100.0])
+    rgb = np.where(water[..., None], water_rgb, rgb)
+    return np.clip(rgb, 0, 255).astype(np.uint8)
+
+
+def render_map(
+    world: World,
+    x0: int,
+    z0: int,
+    width: int,
+    height: int,
+    scale: int = 1,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> bytes:
+    """PNG of ``width x height`` pixels; pixel (i, j) shows column (x0 + i*scale, z0 + j*scale)."""
+    width = _check_int("width", width, 1, MAX_MAP_SIDE)
+    height = _check_int("height", height, 1, MAX_MAP_SIDE)
+    scale = _check_int("scale", scale, 1, MAX_MAP_SCALE)
+    lim = VOXEL_XZ_LIMIT
+    x0 = _check_int("x", x0, -lim, lim - 1)
+    z0 = _check_int("z", z0, -lim, lim - 1)
+    if x0 + (width - 1) * scale >= lim:
+        raise OptionError("width", "the map reaches beyond the supported x range")
+    if z0 + (height - 1) * scale >= lim:
+        raise OptionError("height", "the map reaches beyond the supported z range")
+    hgt = np.empty((height, width))
+    gnd = np.empty((height, width), dtype=np.int64)
+    bio = np.empty((height, width), dtype=np.uint8)
+    tmp = np.empty((height, width))
+    band = max(1, 16384 // width)  # rows per progress step
+    perm = world._tables.perm
+    for j0 in range(0, height, band):
+        rows = min(band, height - j0)
+        sample_columns(
+            perm, x0, z0 + j0 * scale, width, rows, scale, hgt[j0:], gnd[j0:], bio[j0:], tmp[j0:]
+        )
+        if progress is not None:
+            progress(j0 + rows, height)
+    return encode_png(_colorize(hgt, gnd, bio, tmp, scale))

@@ -1,0 +1,610 @@
+"""Wire format v1: chunk meshes, chunk voxels and stream frames, byte by byte.
+
+Everything is little-endian. Offsets are in bytes from the start of the payload. Every section starts
+on a 4-byte boundary; padding bytes are zero. Writers set reserved fields to zero and v1 readers reject
+non-zero reserved fields, so a later version cannot be misread. ``docs/wire-format.md`` is the same
+specification for client authors, with a worked example.
+
+Mesh payload (magic ``VXWM``)
+=============================
+
+Header, 92 bytes::
+
+    off size type    field
+      0    4 bytes   magic            b"VXWM"
+      4    2 u16     format_version   1
+      6    2 u16     header_size      92
+      8    4 u32     generator_version
+     12    4 i32     cx               chunk coordinates
+     16    4 i32     cy
+     20    4 i32     cz
+     24    1 u8      layout           0 = compact, 1 = standard
+     25    1 u8      ao               4 (0fps, levels 0..3) or 3 (the seed's variant, levels 1..3)
+     26    1 u8      mesher           0 = culled, 1 = greedy
+     27    1 u8      vertex_stride    8 (compact) or 20 (standard)
+     28    4 u32     total_size       size of the whole payload, header included
+     32   60         3 sub-mesh records of 20 bytes: opaque, cutout, translucent
+
+Sub-mesh record (20 bytes, at 32 + 20 * pass)::
+
+      0    4 u32     vertex_count     4 per quad
+      4    4 u32     index_count      6 per quad
+      8    4 u32     vertex_offset
+     12    4 u32     index_offset
+     16    1 u8      index_size       2 (uint16) or 4 (uint32); 2 whenever vertex_count <= 65536
+     17    3         reserved
+
+Sections follow the header in the order opaque vertices, opaque indices, cutout vertices, cutout
+indices, translucent vertices, translucent indices, each at a 4-byte aligned offset not before the end
+of the previous one; an empty section has count 0 and the offset where it would start. Indices are
+triangle lists (3 per triangle, 2 triangles per quad), counter-clockwise seen from outside, with the
+0fps anisotropy diagonal already chosen (see :mod:`worldgen.meshing`).
+
+Quad corners are emitted in corner order 0, 1, 2, 3 (see the figure in :mod:`worldgen.meshing`);
+vertex ``4q + i`` is corner ``i`` of quad ``q``. Positions are local to the chunk (0..32); the chunk's
+origin is ``32 * (cx, cy, cz)``.
+
+Compact vertex (8 bytes: two u32 words)::
+
+    w0 bits  0-5   x (0..32)         w1 bits  0-7   block id
+             6-11  y (0..32)                  8-15  ao_packed (bits 2i..2i+1 = AO of corner i)
+            12-17  z (0..32)                 16-21  u (0..32: texture coordinate, quad units)
+            18-20  face (0..5)               22-27  v (0..32)
+            21-22  corner i (0..3)           28-31  reserved (0)
+            23-24  AO level of this corner
+            25-31  reserved (0)
+
+Standard vertex (20 bytes): ``float32 x, y, z`` then ``float16 u, v, block id, ao_packed``
+(Unity POSITION float32x3 + TEXCOORD0 float16x4; three.js ``position`` + a 4-component ``uv``).
+
+Voxel payload (magic ``VXWV``)
+==============================
+
+Header, 32 bytes::
+
+      0    4 bytes   magic            b"VXWV"
+      4    2 u16     format_version   1
+      6    2 u16     header_size      32
+      8    4 u32     generator_version
+     12   12 i32x3   cx, cy, cz
+     24    1 u8      padding          p: the array covers chunk voxels -p .. 32+p, edge E = 32 + 2p
+     25    1         reserved
+     26    2 u16     palette_size     P, 1..256
+     28    4 u32     run_count        R
+
+Then ``u8[P]`` palette (distinct block ids, ascending), ``u8[R]`` run values (palette indices),
+``u16[R]`` run lengths (1..65535; a longer run is split), each section padded to 4 bytes. Expanding the
+runs gives ``E^3`` block ids in C order of ``[x, y, z]`` (z fastest); the payload ends exactly there.
+
+Frame (magic ``VXWF``), for streams (HTTP chunked responses, WebSocket messages)
+==============================================================================
+
+A stream is a concatenation of frames; each carries one payload::
+
+      0    4 bytes   magic            b"VXWF"
+      4    4 u32     payload_length   L
+      8   12 i32x3   cx, cy, cz       must equal the payload's own coordinates
+     20    1 u8      kind             1 = mesh payload, 2 = voxel payload
+     21    3         reserved
+     24    L         payload, then zero padding to a multiple of 4
+
+Frames are 4-byte multiples, so payloads in a stream buffer that starts aligned stay aligned.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Final, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from .coords import CHUNK_SIZE, ChunkCoord, check_chunk_coord
+from .errors import DecodeError, OptionError
+from .meshing import _FLIP, _K0, _KU, _KV, AO_MODES, MESHERS, PASSES, ChunkMesh
+from .version import GENERATOR_VERSION
+
+__all__ = [
+    "COMPACT_VERTEX",
+    "FORMAT_VERSION",
+    "LAYOUTS",
+    "STANDARD_VERTEX",
+    "DecodedMesh",
+    "DecodedSubMesh",
+    "DecodedVoxels",
+    "Frame",
+    "FrameKind",
+    "decode_frame",
+    "decode_frames",
+    "decode_mesh",
+    "decode_voxels",
+    "encode_frame",
+    "encode_mesh",
+    "encode_voxels",
+    "unpack_compact",
+]
+
+FORMAT_VERSION: Final = 1
+LAYOUTS: Final = ("compact", "standard")
+MESH_MAGIC: Final = b"VXWM"
+VOXEL_MAGIC: Final = b"VXWV"
+FRAME_MAGIC: Final = b"VXWF"
+
+COMPACT_VERTEX: Final = np.dtype([("w0", "<u4"), ("w1", "<u4")])
+STANDARD_VERTEX: Final = np.dtype([("position", "<f4", (3,)), ("uv", "<f2", (4,))])
+_STRIDES: Final = (COMPACT_VERTEX.itemsize, STANDARD_VERTEX.itemsize)  # 8, 20
+
+_MESH_HEAD = struct.Struct("<4sHHIiiiBBBBI")
+_SUB = struct.Struct("<IIIIB3s")
+MESH_HEADER_SIZE: Final = _MESH_HEAD.size + 3 * _SUB.size  # 92
+_VOX_HEAD = struct.Struct("<4sHHIiiiBBHI")
+VOXEL_HEADER_SIZE: Final = _VOX_HEAD.size  # 32
+_FRAME_HEAD = struct.Struct("<4sIiiiB3s")
+FRAME_HEADER_SIZE: Final = _FRAME_HEAD.size  # 24
+MAX_PADDING: Final = 16
+_MAX_RUN: Final = 0xFFFF
+_ZERO3: Final = b"\0\0\0"
+
+# float16 bit patterns of 0..255: numba has no float16, and every half written is such an integer.
+_F16_BITS = np.arange(256, dtype=np.float16).view(np.uint16).copy()
+
+U8 = npt.NDArray[np.uint8]
+
+
+def _pad4(n: int) -> int:
+    return (n + 3) & ~3
+
+
+def _coord(coord: object) -> ChunkCoord:
+    if not isinstance(coord, tuple) or len(coord) != 3:
+        raise OptionError("coord", f"must be a ChunkCoord or (cx, cy, cz), got {coord!r}")
+    return check_chunk_coord(*coord)
+
+
+# --------------------------------------------------------------------------------------------- mesh
+
+
+def _word_tables() -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """Compact w0 per (face, corner) as ``base + su * ku + sv * kv``; fields never carry into each other."""
+    shifts = np.array([1, 1 << 6, 1 << 12], np.int64)
+    base = np.zeros((6, 4), np.int64)
+    for f in range(6):
+        for c in range(4):
+            base[f, c] = int((_K0[f, c] * shifts).sum()) | (f << 18) | (c << 21)
+    return base, (_KU * shifts).sum(axis=2), (_KV * shifts).sum(axis=2)
+
+
+_W0_BASE, _W0_KU, _W0_KV = _word_tables()
+
+
+@njit(cache=True)
+def _fill_compact(quads, base, kuw, kvw, flip, verts, idx):  # type: ignore[no-untyped-def]  # pragma: no cover
+    for q in range(quads.shape[0]):
+        cell = np.int64(quads[q, 0]) | (np.int64(quads[q, 1]) << 6) | (np.int64(quads[q, 2]) << 12)
+        f = quads[q, 3]
+        su = np.int64(quads[q, 5])
+        sv = np.int64(quads[q, 6])
+        packed = np.int64(quads[q, 7])
+        b = 4 * q
+        for c in range(4):
+            lvl = (packed >> (2 * c)) & 3
+            verts[b + c, 0] = cell + base[f, c] + su * kuw[f, c] + sv * kvw[f, c] + (lvl << 23)
+        w1 = np.int64(quads[q, 4]) | (packed << 8)
+        verts[b, 1] = w1
+        verts[b + 1, 1] = w1 | (su << 16)
+        verts[b + 2, 1] = w1 | (su << 16) | (sv << 22)
+        verts[b + 3, 1] = w1 | (sv << 22)
+        _fill_indices(idx, q, flip[packed])
+
+
+@njit(cache=True)
+def _fill_standard(quads, k0, ku, kv, flip, f16, pos, uv, idx):  # type: ignore[no-untyped-def]  # pragma: no cover
+    for q in range(quads.shape[0]):
+        f = quads[q, 3]
+        su = np.int64(quads[q, 5])
+        sv = np.int64(quads[q, 6])
+        hb = f16[quads[q, 4]]
+        hp = f16[quads[q, 7]]
+        for c in range(4):
+            v4 = 4 * q + c
+            for ax in range(3):
+                pos[v4, ax] = np.float32(quads[q, ax] + k0[f, c, ax] + ku[f, c, ax] * su + kv[f, c, ax] * sv)
+            uv[v4, 6] = f16[su] if c == 1 or c == 2 else 0
+            uv[v4, 7] = f16[sv] if c >= 2 else 0
+            uv[v4, 8] = hb
+            uv[v4, 9] = hp
+        _fill_indices(idx, q, flip[quads[q, 7]])
+
+
+@njit(cache=True)
+def _fill_indices(idx, q, flipped):  # type: ignore[no-untyped-def]  # pragma: no cover
+    b = 4 * q
+    i = 6 * q
+    if flipped:  # split along corners 1-3
+        idx[i], idx[i + 1], idx[i + 2] = b, b + 1, b + 3
+        idx[i + 3], idx[i + 4], idx[i + 5] = b + 1, b + 2, b + 3
+    else:  # split along corners 0-2
+        idx[i], idx[i + 1], idx[i + 2] = b, b + 1, b + 2
+        idx[i + 3], idx[i + 4], idx[i + 5] = b, b + 2, b + 3
+
+
+def encode_mesh(
+    mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, layout: str = "compact"
+) -> bytes:
+    """Encode a chunk mesh as a wire v1 mesh payload (``layout`` ``"compact"`` or ``"standard"``)."""
+    if layout not in LAYOUTS:
+        raise OptionError("layout", f"must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+    if not isinstance(mesh, ChunkMesh):
+        raise OptionError("mesh", f"must be a ChunkMesh, got {type(mesh).__name__}")
+    cc = _coord(coord)
+    lay = LAYOUTS.index(layout)
+    stride = _STRIDES[lay]
+    records = []
+    cursor = MESH_HEADER_SIZE
+    for sub in mesh.passes:
+        nq = len(sub)
+        vc, ic = 4 * nq, 6 * nq
+        isz = 2 if vc <= 0x10000 else 4
+        voff = cursor
+        ioff = _pad4(voff + vc * stride)
+        cursor = _pad4(ioff + ic * isz)
+        records.append((vc, ic, voff, ioff, isz))
+    buf = np.zeros(cursor, np.uint8)
+    head = memoryview(buf)  # type: ignore[arg-type]  # numpy arrays are buffers; the stubs disagree
+    _MESH_HEAD.pack_into(
+        head, 0, MESH_MAGIC, FORMAT_VERSION, MESH_HEADER_SIZE, GENERATOR_VERSION, cc.cx, cc.cy, cc.cz,
+        lay, mesh.ao, MESHERS.index(mesh.mesher), stride, cursor,
+    )  # fmt: skip
+    for p, (sub, (vc, ic, voff, ioff, isz)) in enumerate(zip(mesh.passes, records, strict=True)):
+        _SUB.pack_into(head, _MESH_HEAD.size + p * _SUB.size, vc, ic, voff, ioff, isz, _ZERO3)
+        if vc == 0:
+            continue
+        idx = buf[ioff : ioff + ic * isz].view(np.uint16 if isz == 2 else np.uint32)
+        vbytes = buf[voff : voff + vc * stride]
+        if lay == 0:
+            verts = vbytes.view(np.uint32).reshape(vc, 2)
+            _fill_compact(sub.quads, _W0_BASE, _W0_KU, _W0_KV, _FLIP, verts, idx)
+        else:
+            pos = vbytes.view(np.float32).reshape(vc, 5)  # words 0..2; the halves are words 3..4
+            uv = vbytes.view(np.uint16).reshape(vc, 10)  # halves 6..9
+            _fill_standard(sub.quads, _K0, _KU, _KV, _FLIP, _F16_BITS, pos, uv, idx)
+    return buf.tobytes()
+
+
+@dataclass(frozen=True, slots=True)
+class DecodedSubMesh:
+    """One decoded pass: ``vertices`` (:data:`COMPACT_VERTEX` or :data:`STANDARD_VERTEX`) and indices."""
+
+    vertices: npt.NDArray[np.void]
+    indices: npt.NDArray[np.uint16] | npt.NDArray[np.uint32]
+
+    def __len__(self) -> int:
+        """Number of quads."""
+        return int(self.vertices.shape[0]) // 4
+
+    def positions(self) -> npt.NDArray[np.float32]:
+        """``float32[n_vertices, 3]`` local positions, whatever the layout."""
+        if self.vertices.dtype == STANDARD_VERTEX:
+            return np.asarray(self.vertices["position"], np.float32)
+        f = unpack_compact(self.vertices)
+        return np.stack([f["x"], f["y"], f["z"]], axis=1).astype(np.float32)
+
+    def ao_packed(self) -> npt.NDArray[np.uint8]:
+        """``uint8[n_vertices]`` packed AO byte of each vertex, whatever the layout."""
+        if self.vertices.dtype == STANDARD_VERTEX:
+            return self.vertices["uv"][:, 3].astype(np.uint8)
+        return unpack_compact(self.vertices)["ao_packed"]
+
+    def block(self) -> npt.NDArray[np.uint8]:
+        """``uint8[n_vertices]`` block id of each vertex, whatever the layout."""
+        if self.vertices.dtype == STANDARD_VERTEX:
+            return self.vertices["uv"][:, 2].astype(np.uint8)
+        return unpack_compact(self.vertices)["block"]
+
+
+@dataclass(frozen=True, slots=True)
+class DecodedMesh:
+    format_version: int
+    generator_version: int
+    coord: ChunkCoord
+    layout: str
+    ao: int
+    mesher: str
+    opaque: DecodedSubMesh
+    cutout: DecodedSubMesh
+    translucent: DecodedSubMesh
+
+    @property
+    def passes(self) -> tuple[DecodedSubMesh, DecodedSubMesh, DecodedSubMesh]:
+        return (self.opaque, self.cutout, self.translucent)
+
+
+_COMPACT_FIELDS: Final = (
+    ("x", 0, 0, 6), ("y", 0, 6, 6), ("z", 0, 12, 6), ("face", 0, 18, 3), ("corner", 0, 21, 2),
+    ("ao", 0, 23, 2), ("block", 1, 0, 8), ("ao_packed", 1, 8, 8), ("u", 1, 16, 6), ("v", 1, 22, 6),
+)  # fmt: skip
+
+
+def unpack_compact(vertices: npt.NDArray[np.void]) -> dict[str, npt.NDArray[np.uint8]]:
+    """The fields of compact vertices: x, y, z, face, corner, ao, block, ao_packed, u, v."""
+    words = (vertices["w0"], vertices["w1"])
+    return {
+        name: ((words[w] >> np.uint32(shift)) & np.uint32((1 << bits) - 1)).astype(np.uint8)
+        for name, w, shift, bits in _COMPACT_FIELDS
+    }
+
+
+def _need(data: memoryview, size: int, field: str) -> None:
+    if len(data) < size:
+        raise DecodeError(field, f"truncated: need at least {size} bytes, got {len(data)}")
+
+
+def _view(data: object) -> memoryview:
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise DecodeError("data", f"must be bytes, got {type(data).__name__}")
+    mv = memoryview(data)
+    if mv.ndim != 1 or mv.itemsize != 1:
+        mv = mv.cast("B")
+    return mv
+
+
+def _check_vertices(name: str, layout: int, verts: npt.NDArray[np.void]) -> None:
+    if layout == 0:
+        w0, w1 = verts["w0"], verts["w1"]
+        if ((w0 >> 25) != 0).any() or ((w1 >> 28) != 0).any():
+            raise DecodeError(f"{name}.vertices", "reserved bits are not zero")
+        for shift, what in ((0, "x"), (6, "y"), (12, "z")):
+            if (((w0 >> shift) & 63) > CHUNK_SIZE).any():
+                raise DecodeError(f"{name}.vertices", f"{what} is greater than {CHUNK_SIZE}")
+        if (((w0 >> 18) & 7) > 5).any():
+            raise DecodeError(f"{name}.vertices", "face is greater than 5")
+    else:
+        pos = verts["position"]
+        if not (np.isfinite(pos).all() and (pos >= 0).all() and (pos <= CHUNK_SIZE).all()):
+            raise DecodeError(f"{name}.vertices", f"a position is not a number in 0..{CHUNK_SIZE}")
+        if not np.isfinite(verts["uv"]).all():
+            raise DecodeError(f"{name}.vertices", "a uv component is not finite")
+
+
+def decode_mesh(data: bytes | bytearray | memoryview) -> DecodedMesh:
+    """Decode and validate a mesh payload; raise :class:`DecodeError` naming the first wrong field."""
+    mv = _view(data)
+    _need(mv, MESH_HEADER_SIZE, "header")
+    magic, version, hsize, gen, cx, cy, cz, lay, ao, mesher, stride, total = _MESH_HEAD.unpack_from(mv)
+    if magic != MESH_MAGIC:
+        raise DecodeError("magic", f"expected {MESH_MAGIC!r}, got {bytes(magic)!r}")
+    if version != FORMAT_VERSION:
+        raise DecodeError("format_version", f"expected {FORMAT_VERSION}, got {version}")
+    if hsize != MESH_HEADER_SIZE:
+        raise DecodeError("header_size", f"expected {MESH_HEADER_SIZE}, got {hsize}")
+    if lay >= len(LAYOUTS):
+        raise DecodeError("layout", f"expected 0 (compact) or 1 (standard), got {lay}")
+    if ao not in AO_MODES:
+        raise DecodeError("ao", f"expected 4 or 3, got {ao}")
+    if mesher >= len(MESHERS):
+        raise DecodeError("mesher", f"expected 0 (culled) or 1 (greedy), got {mesher}")
+    if stride != _STRIDES[lay]:
+        raise DecodeError("vertex_stride", f"expected {_STRIDES[lay]} for {LAYOUTS[lay]}, got {stride}")
+    if total != len(mv):
+        raise DecodeError("total_size", f"header says {total} bytes, payload has {len(mv)}")
+    dtype = COMPACT_VERTEX if lay == 0 else STANDARD_VERTEX
+    cursor = MESH_HEADER_SIZE
+    subs = []
+    for p, name in enumerate(PASSES):
+        vc, ic, voff, ioff, isz, reserved = _SUB.unpack_from(mv, _MESH_HEAD.size + p * _SUB.size)
+        if reserved != _ZERO3:
+            raise DecodeError(f"{name}.reserved", "must be zero")
+        if vc % 4:
+            raise DecodeError(f"{name}.vertex_count", f"{vc} is not a multiple of 4 (4 per quad)")
+        if ic != vc // 4 * 6:
+            raise DecodeError(f"{name}.index_count", f"expected {vc // 4 * 6} for {vc} vertices, got {ic}")
+        if isz not in (2, 4) or (isz == 2 and vc > 0x10000):
+            raise DecodeError(f"{name}.index_size", f"{isz} is not valid for {vc} vertices")
+        for field, off, length in (("vertex_offset", voff, vc * stride), ("index_offset", ioff, ic * isz)):
+            if off % 4 or off < cursor or off + length > total:
+                raise DecodeError(
+                    f"{name}.{field}", f"{off} (+{length} bytes) is unaligned, overlaps or is out of bounds"
+                )
+            cursor = off + length
+        verts = np.frombuffer(mv, dtype, vc, voff)
+        idx: npt.NDArray[np.uint16] | npt.NDArray[np.uint32] = (
+            np.frombuffer(mv, np.uint16, ic, ioff) if isz == 2 else np.frombuffer(mv, np.uint32, ic, ioff)
+        )
+        if ic and int(idx.max()) >= vc:
+            raise DecodeError(f"{name}.indices", f"index {int(idx.max())} >= vertex_count {vc}")
+        _check_vertices(name, lay, verts)
+        subs.append(DecodedSubMesh(verts, idx))
+    return DecodedMesh(
+        version, gen, ChunkCoord(cx, cy, cz), LAYOUTS[lay], ao, MESHERS[mesher], subs[0], subs[1], subs[2]
+    )
+
+
+# ------------------------------------------------------------------------------------------- voxels
+
+
+@njit(cache=True)
+def _runs(flat, index_of, max_run):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    values = np.empty(flat.shape[0], np.uint8)
+    lengths = np.empty(flat.shape[0], np.uint16)
+    r = 0
+    cur = flat[0]
+    n = 0
+    for v in flat:
+        if v == cur and n < max_run:
+            n += 1
+        else:
+            values[r] = index_of[cur]
+            lengths[r] = n
+            r += 1
+            cur = v
+            n = 1
+    values[r] = index_of[cur]
+    lengths[r] = n
+    return values[: r + 1].copy(), lengths[: r + 1].copy()
+
+
+def encode_voxels(blocks: U8, coord: ChunkCoord | tuple[int, int, int], *, padding: int) -> bytes:
+    """Encode block ids ``uint8[E, E, E]`` (``E = 32 + 2 * padding``) as a wire v1 voxel payload."""
+    if isinstance(padding, bool) or not isinstance(padding, int) or not 0 <= padding <= MAX_PADDING:
+        raise OptionError("padding", f"must be an integer 0..{MAX_PADDING}, got {padding!r}")
+    edge = CHUNK_SIZE + 2 * padding
+    if not isinstance(blocks, np.ndarray) or blocks.dtype != np.uint8 or blocks.shape != (edge,) * 3:
+        got = f"{blocks.dtype} {blocks.shape}" if isinstance(blocks, np.ndarray) else type(blocks).__name__
+        raise OptionError("blocks", f"must be a uint8 array of shape {(edge,) * 3}, got {got}")
+    cc = _coord(coord)
+    flat = np.ascontiguousarray(blocks).reshape(-1)
+    palette = np.flatnonzero(np.bincount(flat, minlength=256)).astype(np.uint8)
+    index_of = np.zeros(256, np.uint8)
+    index_of[palette] = np.arange(palette.size, dtype=np.uint8)
+    values, lengths = _runs(flat, index_of, _MAX_RUN)
+    p, r = palette.size, values.size
+    off_v = VOXEL_HEADER_SIZE + _pad4(p)
+    off_l = off_v + _pad4(r)
+    buf = bytearray(off_l + _pad4(2 * r))
+    _VOX_HEAD.pack_into(
+        buf, 0, VOXEL_MAGIC, FORMAT_VERSION, VOXEL_HEADER_SIZE, GENERATOR_VERSION, cc.cx, cc.cy, cc.cz,
+        padding, 0, p, r,
+    )  # fmt: skip
+    buf[VOXEL_HEADER_SIZE : VOXEL_HEADER_SIZE + p] = palette.tobytes()
+    buf[off_v : off_v + r] = values.tobytes()
+    buf[off_l : off_l + 2 * r] = lengths.astype("<u2").tobytes()
+    return bytes(buf)
+
+
+@dataclass(frozen=True, slots=True)
+class DecodedVoxels:
+    format_version: int
+    generator_version: int
+    coord: ChunkCoord
+    padding: int
+    blocks: U8  # uint8[E, E, E], E = 32 + 2 * padding
+    palette: U8
+
+
+def decode_voxels(data: bytes | bytearray | memoryview) -> DecodedVoxels:
+    """Decode and validate a voxel payload; raise :class:`DecodeError` naming the first wrong field."""
+    mv = _view(data)
+    _need(mv, VOXEL_HEADER_SIZE, "header")
+    magic, version, hsize, gen, cx, cy, cz, padding, reserved, p, r = _VOX_HEAD.unpack_from(mv)
+    if magic != VOXEL_MAGIC:
+        raise DecodeError("magic", f"expected {VOXEL_MAGIC!r}, got {bytes(magic)!r}")
+    if version != FORMAT_VERSION:
+        raise DecodeError("format_version", f"expected {FORMAT_VERSION}, got {version}")
+    if hsize != VOXEL_HEADER_SIZE:
+        raise DecodeError("header_size", f"expected {VOXEL_HEADER_SIZE}, got {hsize}")
+    if padding > MAX_PADDING:
+        raise DecodeError("padding", f"expected 0..{MAX_PADDING}, got {padding}")
+    if reserved:
+        raise DecodeError("reserved", "must be zero")
+    if not 1 <= p <= 256:
+        raise DecodeError("palette_size", f"expected 1..256, got {p}")
+    edge = CHUNK_SIZE + 2 * padding
+    volume = edge**3
+    if not 1 <= r <= volume:
+        raise DecodeError("run_count", f"expected 1..{volume}, got {r}")
+    off_v = VOXEL_HEADER_SIZE + _pad4(p)
+    off_l = off_v + _pad4(r)
+    size = off_l + _pad4(2 * r)
+    if len(mv) != size:
+        raise DecodeError("size", f"expected {size} bytes for {p} palette ids and {r} runs, got {len(mv)}")
+    palette = np.frombuffer(mv, np.uint8, p, VOXEL_HEADER_SIZE)
+    if p > 1 and not (np.diff(palette.astype(np.int16)) > 0).all():
+        raise DecodeError("palette", "block ids are not strictly ascending")
+    values = np.frombuffer(mv, np.uint8, r, off_v)
+    lengths = np.frombuffer(mv, "<u2", r, off_l)
+    if int(values.max()) >= p:
+        raise DecodeError("run_values", f"palette index {int(values.max())} >= palette_size {p}")
+    if int(lengths.min()) == 0:
+        raise DecodeError("run_lengths", "a run has length 0")
+    n = int(lengths.sum(dtype=np.int64))
+    if n != volume:
+        raise DecodeError("run_lengths", f"runs cover {n} voxels, expected {volume} ({edge}^3)")
+    blocks = np.repeat(palette[values], lengths).reshape(edge, edge, edge)
+    return DecodedVoxels(version, gen, ChunkCoord(cx, cy, cz), padding, blocks, palette.copy())
+
+
+# ------------------------------------------------------------------------------------------- frames
+
+
+class FrameKind(IntEnum):
+    MESH = 1
+    VOXELS = 2
+
+
+_KIND_MAGIC: Final = {FrameKind.MESH: MESH_MAGIC, FrameKind.VOXELS: VOXEL_MAGIC}
+
+
+class Frame(NamedTuple):
+    coord: ChunkCoord
+    kind: FrameKind
+    payload: bytes
+
+
+def _kind(kind: object) -> FrameKind:
+    if isinstance(kind, FrameKind):
+        return kind
+    if isinstance(kind, str) and kind.upper() in FrameKind.__members__:
+        return FrameKind[kind.upper()]
+    raise OptionError("kind", f"must be 'mesh' or 'voxels', got {kind!r}")
+
+
+def encode_frame(coord: ChunkCoord | tuple[int, int, int], payload: bytes, kind: FrameKind | str) -> bytes:
+    """Wrap one mesh or voxel payload in a stream frame keyed by its chunk coordinates."""
+    fk = _kind(kind)
+    cc = _coord(coord)
+    if not isinstance(payload, bytes | bytearray | memoryview) or len(payload) < 24:
+        raise OptionError("payload", "must be an encoded mesh or voxel payload")
+    head = bytes(payload[:24])
+    if head[:4] != _KIND_MAGIC[fk]:
+        raise OptionError("payload", f"is not a {fk.name.lower()} payload (magic {head[:4]!r})")
+    if struct.unpack_from("<iii", head, 12) != tuple(cc):
+        raise OptionError("coord", f"{tuple(cc)} differs from the payload's coordinates")
+    n = len(payload)
+    return b"".join(
+        (_FRAME_HEAD.pack(FRAME_MAGIC, n, cc.cx, cc.cy, cc.cz, fk, _ZERO3), payload, bytes(_pad4(n) - n))
+    )
+
+
+def decode_frame(data: bytes | bytearray | memoryview, offset: int = 0) -> tuple[Frame, int]:
+    """Decode the frame at ``offset``; return it and the offset of the next frame.
+
+    Checks the frame, and that the payload's magic and coordinates match it; the payload itself is
+    left to :func:`decode_mesh` / :func:`decode_voxels`.
+    """
+    mv = _view(data)
+    if offset < 0 or offset > len(mv):
+        raise DecodeError("offset", f"{offset} is outside the data (0..{len(mv)})")
+    rest = mv[offset:]
+    _need(rest, FRAME_HEADER_SIZE, "frame.header")
+    magic, n, cx, cy, cz, kind, reserved = _FRAME_HEAD.unpack_from(rest)
+    if magic != FRAME_MAGIC:
+        raise DecodeError("frame.magic", f"expected {FRAME_MAGIC!r}, got {bytes(magic)!r}")
+    if kind not in FrameKind._value2member_map_:
+        raise DecodeError("frame.kind", f"expected 1 (mesh) or 2 (voxels), got {kind}")
+    if reserved != _ZERO3:
+        raise DecodeError("frame.reserved", "must be zero")
+    end = FRAME_HEADER_SIZE + _pad4(n)
+    if end > len(rest):
+        raise DecodeError("frame.payload_length", f"frame needs {end} bytes, {len(rest)} left")
+    payload = bytes(rest[FRAME_HEADER_SIZE : FRAME_HEADER_SIZE + n])
+    if any(rest[FRAME_HEADER_SIZE + n : end]):
+        raise DecodeError("frame.padding", "must be zero")
+    fk = FrameKind(kind)
+    if payload[:4] != _KIND_MAGIC[fk]:
+        raise DecodeError("frame.kind", f"{fk.name.lower()} frame carries magic {payload[:4]!r}")
+    if n < 24 or struct.unpack_from("<iii", payload, 12) != (cx, cy, cz):
+        raise DecodeError("frame.coord", "the payload's coordinates differ from the frame's")
+    return Frame(ChunkCoord(cx, cy, cz), fk, payload), offset + end
+
+
+def decode_frames(data: bytes | bytearray | memoryview) -> Iterator[Frame]:
+    """Iterate over the frames of a complete stream buffer."""
+    mv = _view(data)
+    offset = 0
+    while offset < len(mv):
+        frame, offset = decode_frame(mv, offset)
+        yield frame

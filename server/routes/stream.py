@@ -1,0 +1,214 @@
+"""HTTP streams of chunk meshes: one response, one length-prefixed frame per chunk, nearest first.
+
+``GET /v1/worlds/{seed}/stream`` streams the view region around a centre chunk (server/ordering.py);
+``POST /v1/worlds/{seed}/stream`` streams an explicit list of coordinates. Both send each distinct
+chunk exactly once, as soon as it is built: builds are *submitted* nearest first with at most
+``stream_window`` in flight, frames are *emitted* in completion order. A client that goes away
+cancels the builds still pending. The protocol is specified in docs/streaming.md.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Query, Request
+from fastapi.exceptions import RequestValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from starlette.responses import JSONResponse, Response
+
+from worldgen.coords import CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE, ChunkCoord, check_chunk_coord
+from worldgen.errors import CoordinateError, OptionError, WorldgenError
+
+from ..deps import Chunks, Seed, SettingsDep
+from ..errors import ErrorBody
+from ..ordering import Region, order_coords, plan
+from ..service import MeshOptions
+from ..streaming import (
+    FrameStreamResponse,
+    StreamState,
+    WindowedBuilder,
+    check_region,
+    encode_chunk_frame,
+    encode_error_frame,
+    parse_direction,
+    stream_frames,
+)
+from .chunks import AoMode
+
+__all__ = ["STREAM_MEDIA_TYPE", "StreamRequest", "router"]
+
+STREAM_MEDIA_TYPE = "application/vnd.voxel-worldgen.frames.v1"
+
+router = APIRouter(prefix="/v1/worlds/{seed}", tags=["streaming"])
+
+Layout = Literal["compact", "standard"]
+Mesher = Literal["culled", "greedy"]
+Triple = tuple[int, int, int]
+
+_RESPONSES: dict[int | str, dict[str, Any]] = {
+    200: {
+        "description": "Length-prefixed frames, one per chunk, nearest first (see docs/streaming.md). "
+        "`X-Chunk-Count` gives the number of frames that follow.",
+        "content": {STREAM_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}}},
+    },
+    413: {"model": ErrorBody, "description": "The request body is larger than `stream_max_body_bytes`"},
+    422: {"model": ErrorBody, "description": "Invalid seed, coordinate, radius, direction or option"},
+    429: {
+        "model": ErrorBody,
+        "description": "Too many concurrent streams from this address; see Retry-After",
+    },
+}
+
+
+class StreamRequest(BaseModel):
+    """An explicit list of chunks to stream (POST body)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    coords: list[Triple] = Field(
+        min_length=1, description="Chunk coordinates [cx, cy, cz]; duplicates are sent once"
+    )
+    centre: Triple | None = Field(
+        None, description="If given, the chunks are sent nearest-first from this chunk; else in list order"
+    )
+    dir: list[float] | None = Field(None, description="View direction [dx, dy, dz] (with `centre`)")
+    layout: Layout = "compact"
+    ao: Literal[3, 4] = 4
+    mesher: Mesher = "culled"
+
+
+def _too_many(client: str, limit: int) -> JSONResponse:
+    return JSONResponse(
+        {"detail": f"too many concurrent streams from {client} (limit {limit})", "field": None},
+        status_code=429,
+        headers={"Retry-After": "1"},
+    )
+
+
+def _respond(
+    request: Request, chunks: Chunks, seed: int, coords: list[ChunkCoord], opts: MeshOptions, window: int
+) -> Response:
+    state = StreamState.of(request.app)
+    client = request.client.host if request.client else "unknown"
+    if not state.streams.try_acquire(client):
+        state.rejected.labels("http").inc()
+        return _too_many(client, state.streams.limit)
+    state.open.labels("http").inc()
+
+    def on_close() -> None:
+        state.streams.release(client)
+        state.open.labels("http").dec()
+
+    builder = WindowedBuilder(chunks, seed, window, on_cancel=state.cancelled.labels("http").inc)
+    frames = stream_frames(builder, coords, opts, encode_chunk_frame, encode_error_frame)
+    return FrameStreamResponse(
+        state.count_frames(frames, "http"),
+        on_close=on_close,
+        media_type=STREAM_MEDIA_TYPE,
+        headers={"X-Chunk-Count": str(len(coords)), "Cache-Control": "no-store"},
+    )
+
+
+@router.get(
+    "/stream",
+    response_class=Response,
+    summary="Stream the chunks around a centre chunk, nearest first",
+    responses=_RESPONSES,
+)
+async def get_stream(
+    request: Request,
+    chunks: Chunks,
+    settings: SettingsDep,
+    seed: Seed,
+    cx: Annotated[int, Query(ge=CHUNK_X_RANGE[0], le=CHUNK_X_RANGE[1], description="Centre chunk x")],
+    cy: Annotated[int, Query(ge=CHUNK_Y_RANGE[0], le=CHUNK_Y_RANGE[1], description="Centre chunk y")],
+    cz: Annotated[int, Query(ge=CHUNK_Z_RANGE[0], le=CHUNK_Z_RANGE[1], description="Centre chunk z")],
+    radius: Annotated[int, Query(ge=0, description="Horizontal radius in chunks (<= max_radius)")],
+    vradius: Annotated[
+        int | None, Query(ge=0, description="Vertical radius (default min(radius, stream_default_vradius))")
+    ] = None,
+    dir: Annotated[
+        str | None, Query(max_length=100, description="View direction `dx,dy,dz` (biases the order)")
+    ] = None,
+    layout: Annotated[Layout, Query(description="Vertex layout")] = "compact",
+    ao: Annotated[AoMode, Query(description="Ambient occlusion levels (4 or 3)")] = AoMode.CLASSIC,
+    mesher: Annotated[Mesher, Query(description="Face culling or greedy merging")] = "culled",
+) -> Response:
+    centre = check_chunk_coord(cx, cy, cz)
+    vr = check_region(
+        radius,
+        vradius,
+        max_radius=settings.max_radius,
+        default_vradius=settings.stream_default_vradius,
+        max_chunks=settings.stream_max_chunks,
+    )
+    direction = parse_direction(dir)
+    coords = plan(Region(centre, radius, vr), direction)
+    opts = MeshOptions(layout=layout, ao=4 if ao == AoMode.CLASSIC else 3, mesher=mesher)
+    return _respond(request, chunks, seed, coords, opts, settings.stream_window)
+
+
+async def _read_bounded(request: Request, limit: int) -> bytes | None:
+    """The request body, or ``None`` as soon as it exceeds ``limit`` bytes (never buffers more)."""
+    size = request.headers.get("content-length")
+    if size is not None and size.isdigit() and int(size) > limit:
+        return None
+    parts: list[bytes] = []
+    total = 0
+    async for part in request.stream():
+        total += len(part)
+        if total > limit:
+            return None
+        parts.append(part)
+    return b"".join(parts)
+
+
+@router.post(
+    "/stream",
+    response_class=Response,
+    summary="Stream an explicit list of chunks",
+    responses=_RESPONSES,
+    openapi_extra={
+        "requestBody": {
+            "required": True,
+            "content": {"application/json": {"schema": StreamRequest.model_json_schema()}},
+        }
+    },
+)
+async def post_stream(request: Request, chunks: Chunks, settings: SettingsDep, seed: Seed) -> Response:
+    # The body is read here, bounded, rather than by a pydantic parameter: FastAPI would buffer any
+    # size of body before validating it.
+    raw = await _read_bounded(request, settings.stream_max_body_bytes)
+    if raw is None:
+        return JSONResponse(
+            {"detail": f"the body is larger than {settings.stream_max_body_bytes} bytes", "field": None},
+            status_code=413,
+        )
+    try:
+        body = StreamRequest.model_validate_json(raw)
+    except ValidationError as exc:
+        errors = [{**e, "loc": ("body", *e["loc"])} for e in exc.errors(include_url=False)]
+        raise RequestValidationError(json.loads(json.dumps(errors, default=str))) from None
+    if len(body.coords) > settings.stream_max_coords:
+        raise OptionError(
+            "coords", f"at most {settings.stream_max_coords} coordinates, got {len(body.coords)}"
+        )
+    coords = []
+    for i, c in enumerate(body.coords):
+        try:
+            coords.append(check_chunk_coord(*c))
+        except WorldgenError as exc:
+            raise CoordinateError("coords", f"coords[{i}]: {exc}") from None
+    centre = None
+    if body.centre is not None:
+        try:
+            centre = check_chunk_coord(*body.centre)
+        except WorldgenError as exc:
+            raise CoordinateError("centre", str(exc)) from None
+    direction = parse_direction(body.dir)
+    if direction is not None and centre is None:
+        raise OptionError("dir", "needs a centre")
+    opts = MeshOptions(layout=body.layout, ao=body.ao, mesher=body.mesher)
+    ordered = order_coords(coords, centre, direction)
+    return _respond(request, chunks, seed, ordered, opts, settings.stream_window)

@@ -1,0 +1,318 @@
+"""Shared machinery of the HTTP stream and the WebSocket: limits, fetching with back-off, the window.
+
+Both protocols (docs/streaming.md) build chunks through :class:`~server.service.ChunkService` with a
+bounded number of builds in flight per connection (``stream_window``): jobs are *submitted* in
+priority order (nearest first) and frames are *emitted* in completion order, so one slow chunk does
+not hold back the ones after it, and one connection can never hold more than ``stream_window`` pool
+slots however large its region (fairness between clients). Every exit path cancels the builds that
+are still pending, which withdraws them from the pool's queue (a gone client costs nothing more).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import random
+from collections.abc import AsyncIterator, Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from prometheus_client import Counter, Gauge
+from starlette.responses import StreamingResponse
+from starlette.types import Receive, Scope, Send
+
+from worldgen.coords import ChunkCoord
+from worldgen.errors import OptionError
+from worldgen.wire import encode_frame
+
+from .ordering import Direction, normalise_direction
+from .service import ChunkService, MeshOptions, Overloaded
+from .settings import Settings
+
+FRAME_KIND_MESH = "mesh"
+
+__all__ = [
+    "ClientLimiter",
+    "FrameStreamResponse",
+    "StreamState",
+    "WindowedBuilder",
+    "check_region",
+    "encode_chunk_frame",
+    "encode_error_frame",
+    "fetch_mesh",
+    "parse_direction",
+    "region_size",
+    "stream_frames",
+]
+
+log = logging.getLogger("server.streaming")
+
+_BACKOFF_FIRST = 0.05
+_BACKOFF_MAX = 1.0
+
+
+class ClientLimiter:
+    """Counts open streams (or WebSockets) per client address; at most ``limit`` each."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self._open: dict[str, int] = {}
+
+    def try_acquire(self, client: str) -> bool:
+        n = self._open.get(client, 0)
+        if n >= self.limit:
+            return False
+        self._open[client] = n + 1
+        return True
+
+    def release(self, client: str) -> None:
+        n = self._open.get(client, 0) - 1
+        if n <= 0:
+            self._open.pop(client, None)
+        else:
+            self._open[client] = n
+
+    def open_count(self, client: str | None = None) -> int:
+        """Open connections of ``client``, or of everyone."""
+        if client is None:
+            return sum(self._open.values())
+        return self._open.get(client, 0)
+
+
+def region_size(radius: int, vradius: int) -> int:
+    """Chunks in the cylinder ``dx² + dz² <= radius², |dy| <= vradius`` (before world clipping)."""
+    r2 = radius * radius
+    disc = sum(2 * int((r2 - dx * dx) ** 0.5 + 1e-9) + 1 for dx in range(-radius, radius + 1))
+    return disc * (2 * vradius + 1)
+
+
+def check_region(
+    radius: int, vradius: int | None, *, max_radius: int, default_vradius: int, max_chunks: int
+) -> int:
+    """Validate a radius pair; return the vertical radius to use. Raises ``OptionError`` naming the field."""
+    if not 0 <= radius <= max_radius:
+        raise OptionError("radius", f"must be between 0 and {max_radius}, got {radius}")
+    if vradius is None:
+        vradius = min(radius, default_vradius)
+    elif not 0 <= vradius <= max_radius:
+        raise OptionError("vradius", f"must be between 0 and {max_radius}, got {vradius}")
+    n = region_size(radius, vradius)
+    if n > max_chunks:
+        raise OptionError(
+            "radius",
+            f"radius {radius} with vradius {vradius} is {n} chunks, more than the limit {max_chunks}",
+        )
+    return vradius
+
+
+def parse_direction(value: object, field_name: str = "dir") -> Direction | None:
+    """A view direction from a JSON list or a ``"dx,dy,dz"`` query string; ``OptionError`` if bad."""
+    if value is None:
+        return None
+    parts: Sequence[object]
+    if isinstance(value, str):
+        parts = value.split(",")
+    elif isinstance(value, list | tuple):
+        parts = value
+    else:
+        raise OptionError(field_name, "must be 3 numbers [dx, dy, dz]")
+    try:
+        nums = []
+        for p in parts:
+            if isinstance(p, bool) or not isinstance(p, int | float | str):
+                raise ValueError("components must be numbers")
+            nums.append(float(p))
+        return normalise_direction(nums)
+    except ValueError as exc:
+        msg = str(exc) if "could not convert" not in str(exc) else "components must be numbers"
+        raise OptionError(field_name, msg) from None
+
+
+async def fetch_mesh(service: ChunkService, seed: int, coord: ChunkCoord, opts: MeshOptions) -> bytes:
+    """The mesh bytes of one chunk. A full queue is not an error for a stream: back off (jittered,
+    at most ``min(retry_after, 1 s)``) and retry until it fits or the caller cancels."""
+    delay = _BACKOFF_FIRST
+    while True:
+        try:
+            return (await service.mesh(seed, coord, opts)).data
+        except Overloaded as exc:
+            cap = max(_BACKOFF_FIRST, min(exc.retry_after, _BACKOFF_MAX))
+            await asyncio.sleep(random.uniform(0.5, 1.0) * min(delay, cap))
+            delay *= 2
+
+
+def _consume_result(task: asyncio.Task[bytes]) -> None:
+    # Retrieve the outcome so that asyncio never logs "exception was never retrieved".
+    if not task.cancelled():
+        task.exception()
+
+
+@dataclass
+class WindowedBuilder:
+    """At most ``window`` chunk builds in flight, started in the order given (priority order)."""
+
+    service: ChunkService
+    seed: int
+    window: int
+    on_cancel: Callable[[], None] = lambda: None
+    """Called once per build cancelled before it finished (the client left or moved away)."""
+    tasks: dict[asyncio.Task[bytes], tuple[int, ChunkCoord]] = field(default_factory=dict)
+    _seq: int = 0
+
+    def start(self, coord: ChunkCoord, opts: MeshOptions) -> asyncio.Task[bytes]:
+        task = asyncio.ensure_future(fetch_mesh(self.service, self.seed, coord, opts))
+        task.add_done_callback(_consume_result)
+        self.tasks[task] = (self._seq, coord)
+        self._seq += 1
+        return task
+
+    @property
+    def free(self) -> int:
+        return self.window - len(self.tasks)
+
+    async def wait_any(self) -> list[tuple[ChunkCoord, asyncio.Task[bytes]]]:
+        """Wait until at least one build is done; return the done ones in submission order."""
+        done, _ = await asyncio.wait(self.tasks, return_when=asyncio.FIRST_COMPLETED)
+        out = sorted(((self.tasks.pop(t), t) for t in done), key=lambda x: x[0][0])
+        return [(coord, t) for (_, coord), t in out]
+
+    def cancel(self, task: asyncio.Task[bytes]) -> None:
+        self.tasks.pop(task, None)
+        if not task.done():
+            task.cancel()
+            self.on_cancel()
+
+    def cancel_all(self) -> None:
+        """Cancel every pending build (withdraws queued jobs from the pool)."""
+        for task in list(self.tasks):
+            self.cancel(task)
+
+
+def encode_chunk_frame(coord: ChunkCoord, payload: bytes) -> bytes:
+    """One chunk frame of the wire format (worldgen/wire.py, docs/wire-format.md)."""
+    return encode_frame(coord, payload, FRAME_KIND_MESH)
+
+
+def encode_error_frame(coord: ChunkCoord, exc: BaseException) -> bytes | None:
+    """An error frame for a chunk that could not be built, or ``None`` to abort the stream."""
+    return None
+
+
+class StreamState:
+    """Per-app streaming state: the per-client limiters and the stream metrics (created on first use,
+    on the app's own Prometheus registry, so ``/metrics`` shows them from the first stream on)."""
+
+    def __init__(self, settings: Settings, registry: Any) -> None:
+        self.streams = ClientLimiter(settings.max_streams_per_client)
+        self.websockets = ClientLimiter(settings.max_ws_per_client)
+        self.frames = Counter(
+            "worldgen_stream_frames", "Chunk frames sent by streams", ["protocol"], registry=registry
+        )
+        self.cancelled = Counter(
+            "worldgen_stream_builds_cancelled",
+            "Chunk builds a stream cancelled before they finished (client gone or moved away)",
+            ["protocol"],
+            registry=registry,
+        )
+        self.rejected = Counter(
+            "worldgen_stream_rejected",
+            "Streams refused because the client address had too many open",
+            ["protocol"],
+            registry=registry,
+        )
+        self.open = Gauge("worldgen_streams_open", "Open streams", ["protocol"], registry=registry)
+
+    @classmethod
+    def of(cls, app: Any) -> StreamState:
+        state: StreamState | None = getattr(app.state, "streaming", None)
+        if state is None:
+            state = cls(app.state.settings, app.state.metrics.registry)
+            app.state.streaming = state
+        return state
+
+    async def count_frames(self, frames: AsyncIterator[bytes], protocol: str) -> AsyncIterator[bytes]:
+        counter = self.frames.labels(protocol)
+        async for frame in frames:
+            counter.inc()
+            yield frame
+
+
+FrameEncoder = Callable[[ChunkCoord, bytes], bytes]
+ErrorEncoder = Callable[[ChunkCoord, BaseException], bytes | None]
+
+
+async def stream_frames(
+    builder: WindowedBuilder,
+    coords: Iterable[ChunkCoord],
+    opts: MeshOptions,
+    encode: FrameEncoder,
+    encode_error: ErrorEncoder,
+) -> AsyncIterator[bytes]:
+    """Frames for ``coords``, each exactly once: submitted in the given order, emitted as completed."""
+    it = iter(coords)
+    exhausted = False
+    try:
+        while True:
+            while not exhausted and builder.free > 0:
+                coord = next(it, None)
+                if coord is None:
+                    exhausted = True
+                else:
+                    builder.start(coord, opts)
+            if not builder.tasks:
+                return
+            for coord, task in await builder.wait_any():
+                exc = task.exception()
+                if exc is None:
+                    yield encode(coord, task.result())
+                else:
+                    frame = encode_error(coord, exc)
+                    if frame is None:
+                        raise exc
+                    yield frame
+    finally:
+        builder.cancel_all()
+
+
+class FrameStreamResponse(StreamingResponse):
+    """A streamed response that always watches for the client going away, whatever the ASGI spec
+    version (Starlette only does so below 2.4), and always cancels pending builds and releases the
+    client's slot when it ends, however it ends."""
+
+    def __init__(
+        self,
+        content: AsyncIterator[bytes],
+        *,
+        on_close: Callable[[], None],
+        media_type: str,
+        headers: dict[str, str] | None = None,
+    ) -> None:
+        super().__init__(content, media_type=media_type, headers=headers)
+        self._on_close = on_close
+
+    async def _wait_disconnect(self, receive: Receive) -> None:
+        while True:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        streaming = asyncio.ensure_future(self.stream_response(send))
+        listening = asyncio.ensure_future(self._wait_disconnect(receive))
+        try:
+            await asyncio.wait({streaming, listening}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            streaming.cancel()
+            listening.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await asyncio.gather(streaming, listening, return_exceptions=True)
+            aclose = getattr(self.body_iterator, "aclose", None)
+            if aclose is not None:
+                with contextlib.suppress(Exception):
+                    await aclose()
+            self._on_close()
+        if streaming.done() and not streaming.cancelled():
+            exc = streaming.exception()
+            if exc is not None and not isinstance(exc, OSError):
+                raise exc

@@ -1,0 +1,404 @@
+"""``WS /v1/worlds/{seed}/ws``: chunks pushed nearest first around a moving client, with acks.
+
+The client sends JSON text messages (``position``, ``ack``, ``ping``); the server sends binary chunk
+frames (the wire format's frames, as on the HTTP stream) and JSON text messages (``plan``,
+``complete``, ``chunk_error``, ``pong``, ``error``). At most ``window`` chunk frames are
+unacknowledged at any time, and at most ``stream_window`` chunks are being built or held ready per
+connection, so a slow client is neither flooded nor able to hog the pool. The protocol, the close
+codes and the ordering rule are specified in docs/streaming.md.
+
+One task receives and validates messages; one task (the scheduler) owns every send, so a ``plan``
+message is a clean boundary: every chunk frame after it belongs to the new plan.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import functools
+import json
+import logging
+import math
+import time
+from collections import deque
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Any
+
+from fastapi import APIRouter, WebSocket
+from starlette.websockets import WebSocketDisconnect
+
+from worldgen.coords import ChunkCoord, check_chunk_coord
+from worldgen.errors import WorldgenError
+from worldgen.seeds import seed_to_int
+
+from ..ordering import Direction, Region, replan
+from ..service import ChunkService, MeshOptions
+from ..settings import Settings
+from ..streaming import StreamState, WindowedBuilder, check_region, encode_chunk_frame, parse_direction
+
+__all__ = ["Close", "ProtocolError", "router"]
+
+log = logging.getLogger("server.ws")
+
+router = APIRouter(prefix="/v1/worlds/{seed}", tags=["streaming"])
+
+
+class Close(IntEnum):
+    """The close codes this endpoint uses (RFC 6455 section 7.4.1)."""
+
+    NORMAL = 1000
+    IDLE = 1001  # "going away": no client message within ws_idle_timeout
+    UNSUPPORTED = 1003  # a binary message from the client
+    INVALID_JSON = 1007  # a text message that is not JSON
+    POLICY = 1008  # valid JSON with a bad type or field, or a protocol violation (over-ack)
+    TOO_BIG = 1009  # a message longer than ws_max_message_bytes
+    INTERNAL = 1011
+    TRY_AGAIN = 1013  # too many WebSockets from this client address
+
+
+class ProtocolError(Exception):
+    """A message the server refuses: answered with an ``error`` message, then a close."""
+
+    def __init__(self, code: Close, field: str | None, detail: str) -> None:
+        super().__init__(detail)
+        self.code = code
+        self.field = field
+        self.detail = detail
+
+
+_POSITION_KEYS = frozenset(
+    {"type", "cx", "cy", "cz", "radius", "vradius", "dir", "layout", "ao", "mesher", "window", "seq"}
+)
+_LAYOUTS = ("compact", "standard")
+_MESHERS = ("culled", "greedy")
+_MAX_SEQ = 2**53 - 1  # exact in JavaScript numbers
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _int_field(msg: dict[str, Any], name: str, lo: int, hi: int, *, required: bool = True) -> int | None:
+    if name not in msg:
+        if required:
+            raise ProtocolError(Close.POLICY, name, f"{name}: missing")
+        return None
+    value = msg[name]
+    if not _is_int(value):
+        raise ProtocolError(Close.POLICY, name, f"{name}: must be an integer, got {type(value).__name__}")
+    if not lo <= value <= hi:
+        raise ProtocolError(Close.POLICY, name, f"{name}: must be between {lo} and {hi}, got {value}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class Position:
+    """A validated ``position`` message."""
+
+    region: Region
+    direction: Direction | None
+    opts: MeshOptions
+    window: int
+    seq: int | None
+
+
+def parse_message(text: str, settings: Settings, opts: MeshOptions, window: int) -> dict[str, Any] | Position:
+    """Validate one client text message. ``opts`` and ``window`` are the connection's current values
+    (a position message that omits them keeps them). Raises :class:`ProtocolError` naming the field."""
+    if len(text) > settings.ws_max_message_bytes or len(text.encode()) > settings.ws_max_message_bytes:
+        raise ProtocolError(Close.TOO_BIG, None, f"message larger than {settings.ws_max_message_bytes} bytes")
+    try:
+        msg = json.loads(text)
+    except ValueError as exc:
+        raise ProtocolError(Close.INVALID_JSON, None, f"not valid JSON: {exc}") from None
+    if not isinstance(msg, dict):
+        raise ProtocolError(Close.POLICY, None, 'a message must be a JSON object with a "type"')
+    kind = msg.get("type")
+    if kind == "ack":
+        if set(msg) - {"type", "n"}:
+            extra = sorted(set(msg) - {"type", "n"})[0]
+            raise ProtocolError(Close.POLICY, extra, f"{extra}: unknown field of an ack message")
+        _int_field(msg, "n", 1, settings.ws_max_window)
+        return msg
+    if kind == "ping":
+        return msg
+    if kind != "position":
+        shown = json.dumps(kind)[:40]
+        raise ProtocolError(Close.POLICY, "type", f"type: must be position, ack or ping, got {shown}")
+    unknown = sorted(set(msg) - _POSITION_KEYS)
+    if unknown:
+        raise ProtocolError(Close.POLICY, unknown[0], f"{unknown[0]}: unknown field of a position message")
+    for name in ("cx", "cy", "cz"):
+        if name not in msg:
+            raise ProtocolError(Close.POLICY, name, f"{name}: missing")
+    try:
+        centre = check_chunk_coord(msg["cx"], msg["cy"], msg["cz"])
+        radius = _int_field(msg, "radius", 0, settings.max_radius)
+        assert radius is not None
+        vradius = _int_field(msg, "vradius", 0, settings.max_radius, required=False)
+        vradius = check_region(
+            radius,
+            vradius,
+            max_radius=settings.max_radius,
+            default_vradius=settings.stream_default_vradius,
+            max_chunks=settings.stream_max_chunks,
+        )
+        direction = parse_direction(msg.get("dir"))
+    except WorldgenError as exc:
+        raise ProtocolError(Close.POLICY, exc.field, str(exc)) from None
+    layout = msg.get("layout", opts.layout)
+    if layout not in _LAYOUTS:
+        raise ProtocolError(
+            Close.POLICY, "layout", f"layout: must be compact or standard, got {layout!r}"[:120]
+        )
+    ao = msg.get("ao", opts.ao)
+    if not _is_int(ao) or ao not in (3, 4):
+        raise ProtocolError(Close.POLICY, "ao", f"ao: must be 4 or 3, got {ao!r}"[:120])
+    mesher = msg.get("mesher", opts.mesher)
+    if mesher not in _MESHERS:
+        raise ProtocolError(Close.POLICY, "mesher", f"mesher: must be culled or greedy, got {mesher!r}"[:120])
+    new_window = _int_field(msg, "window", 1, settings.ws_max_window, required=False)
+    seq = _int_field(msg, "seq", 0, _MAX_SEQ, required=False)
+    return Position(
+        Region(centre, radius, vradius),
+        direction,
+        MeshOptions(layout=layout, ao=ao, mesher=mesher),
+        window if new_window is None else new_window,
+        seq,
+    )
+
+
+class WsSession:
+    """The state of one WebSocket: the plan, the builds, the ready frames and the ack window."""
+
+    def __init__(
+        self, ws: WebSocket, service: ChunkService, seed: int, settings: Settings, state: StreamState
+    ) -> None:
+        self.ws = ws
+        self.settings = settings
+        self.state = state
+        self.window = settings.ws_default_window
+        self.opts = MeshOptions()
+        self.builder = WindowedBuilder(
+            service, seed, settings.stream_window, on_cancel=state.cancelled.labels("ws").inc
+        )
+        self.queue: deque[ChunkCoord] = deque()  # planned, not started, priority order
+        self.building: dict[ChunkCoord, asyncio.Task[bytes]] = {}
+        self.ready: dict[ChunkCoord, bytes] = {}  # built, waiting for window credit
+        self.rank: dict[ChunkCoord, int] = {}
+        self.sent: set[ChunkCoord] = set()
+        self.unacked = 0
+        self.outbox: deque[dict[str, Any]] = deque()
+        self.wake = asyncio.Event()
+        self.next_position: Position | None = None
+        self.last_replan = -math.inf
+        self.seq: int | None = None
+        self.planned = False
+        self.complete = True
+        self.sent_in_plan = 0
+        self.frames = state.frames.labels("ws")
+
+    # -- receiving ----------------------------------------------------------------------------
+    async def receive_loop(self) -> None:
+        """Validate client messages into the session state until the client leaves."""
+        try:
+            while True:
+                try:
+                    message = await asyncio.wait_for(self.ws.receive(), self.settings.ws_idle_timeout)
+                except TimeoutError:
+                    raise ProtocolError(
+                        Close.IDLE,
+                        None,
+                        f"no message for {self.settings.ws_idle_timeout:g} s (send a ping to stay connected)",
+                    ) from None
+                if message["type"] == "websocket.disconnect":
+                    return
+                text = message.get("text")
+                if text is None:
+                    raise ProtocolError(
+                        Close.UNSUPPORTED, None, "binary messages are not accepted; send JSON text"
+                    )
+                self.handle(parse_message(text, self.settings, self.next_opts(), self.next_window()))
+                self.wake.set()
+        finally:
+            self.wake.set()
+
+    def next_opts(self) -> MeshOptions:
+        return self.next_position.opts if self.next_position is not None else self.opts
+
+    def next_window(self) -> int:
+        return self.next_position.window if self.next_position is not None else self.window
+
+    def handle(self, msg: dict[str, Any] | Position) -> None:
+        if isinstance(msg, Position):
+            self.next_position = msg  # coalesced: only the latest position is planned
+        elif msg["type"] == "ack":
+            n = msg["n"]
+            if n > self.unacked:
+                raise ProtocolError(
+                    Close.POLICY, "n", f"n: acknowledges {n} frames but {self.unacked} are unacked"
+                )
+            self.unacked -= n
+        else:
+            self.outbox.append({"type": "pong"})
+
+    # -- planning -----------------------------------------------------------------------------
+    def apply_position(self, pos: Position) -> None:
+        if pos.opts != self.opts:
+            # Another format: everything in range must be sent again, and nothing old is useful.
+            self.builder.cancel_all()
+            self.building.clear()
+            self.ready.clear()
+            self.sent.clear()
+            self.opts = pos.opts
+        self.window = pos.window
+        pending = [*self.queue, *self.building, *self.ready]
+        rp = replan(pos.region, pos.direction, pending, self.sent)
+        for coord in rp.dropped:
+            task = self.building.pop(coord, None)
+            if task is not None:
+                self.builder.cancel(task)
+            self.ready.pop(coord, None)
+        self.sent.difference_update(rp.forgotten)
+        self.queue = deque(c for c in rp.order if c not in self.building and c not in self.ready)
+        self.rank = {c: i for i, c in enumerate(rp.order)}
+        self.seq = pos.seq
+        self.planned = True
+        self.complete = False
+        self.sent_in_plan = 0
+        self.outbox.append(
+            {
+                "type": "plan",
+                "seq": pos.seq,
+                "centre": list(pos.region.centre),
+                "radius": pos.region.radius,
+                "vradius": pos.region.vradius,
+                "pending": len(rp.order),
+                "dropped": len(rp.dropped),
+                "window": self.window,
+            }
+        )
+
+    def start_builds(self) -> None:
+        while self.queue and len(self.building) + len(self.ready) < self.builder.window:
+            coord = self.queue.popleft()
+            task = self.builder.start(coord, self.opts)
+            self.building[coord] = task
+            task.add_done_callback(functools.partial(self.on_built, coord))
+
+    def on_built(self, coord: ChunkCoord, task: asyncio.Task[bytes]) -> None:
+        if self.building.get(coord) is not task:
+            return  # cancelled by a re-plan or an options change
+        del self.building[coord]
+        self.builder.tasks.pop(task, None)
+        exc = None if task.cancelled() else task.exception()
+        if task.cancelled() or exc is not None:
+            # Counted as delivered so it is not retried in a loop; a later re-entry retries it.
+            self.sent.add(coord)
+            detail = "cancelled" if exc is None else str(exc) or type(exc).__name__
+            self.outbox.append({"type": "chunk_error", "chunk": list(coord), "detail": detail})
+        else:
+            self.ready[coord] = task.result()
+        self.wake.set()
+
+    # -- sending (the scheduler task is the only sender) ---------------------------------------
+    async def send_json(self, msg: dict[str, Any]) -> None:
+        await self.ws.send_text(json.dumps(msg, separators=(",", ":")))
+
+    async def flush(self) -> None:
+        while self.outbox:
+            await self.send_json(self.outbox.popleft())
+        while self.ready and self.unacked < self.window:
+            coord = min(self.ready, key=lambda c: self.rank.get(c, 0))
+            data = self.ready.pop(coord)
+            self.sent.add(coord)
+            self.unacked += 1
+            self.sent_in_plan += 1
+            await self.ws.send_bytes(encode_chunk_frame(coord, data))
+            self.frames.inc()
+            while self.outbox:  # e.g. a re-plan that arrived during the send
+                await self.send_json(self.outbox.popleft())
+        if self.planned and not self.complete and not (self.queue or self.building or self.ready):
+            self.complete = True
+            await self.send_json({"type": "complete", "seq": self.seq, "sent": self.sent_in_plan})
+
+    async def run(self, receiver: asyncio.Task[None]) -> None:
+        while True:
+            self.wake.clear()
+            if receiver.done():
+                return
+            timeout = None
+            if self.next_position is not None:
+                due = self.last_replan + self.settings.ws_replan_interval
+                now = time.monotonic()
+                if now >= due:
+                    pos, self.next_position = self.next_position, None
+                    self.last_replan = now
+                    self.apply_position(pos)
+                else:
+                    timeout = due - now
+            self.start_builds()
+            await self.flush()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.wake.wait(), timeout)
+
+    def close(self) -> None:
+        self.builder.cancel_all()
+        self.building.clear()
+        self.ready.clear()
+
+
+def _reason(text: str) -> str:
+    """A close reason within the protocol's 123-byte limit."""
+    data = text.encode()[:120]
+    return data.decode(errors="ignore")
+
+
+async def _refuse(ws: WebSocket, code: Close, field: str | None, detail: str) -> None:
+    with contextlib.suppress(Exception):
+        await ws.send_text(json.dumps({"type": "error", "code": int(code), "field": field, "detail": detail}))
+        await ws.close(int(code), reason=_reason(detail))
+
+
+@router.websocket("/ws")
+async def chunk_socket(websocket: WebSocket, seed: str) -> None:
+    """Push chunk frames nearest first around the client's position (docs/streaming.md)."""
+    await websocket.accept()
+    app = websocket.app
+    settings: Settings = app.state.settings
+    state = StreamState.of(app)
+    try:
+        seed_int = seed_to_int(seed)
+    except WorldgenError as exc:
+        await _refuse(websocket, Close.POLICY, exc.field, str(exc))
+        return
+    client = websocket.client.host if websocket.client else "unknown"
+    if not state.websockets.try_acquire(client):
+        state.rejected.labels("ws").inc()
+        limit = state.websockets.limit
+        await _refuse(websocket, Close.TRY_AGAIN, None, f"too many WebSockets from {client} (limit {limit})")
+        return
+    state.open.labels("ws").inc()
+    session = WsSession(websocket, app.state.chunks, seed_int, settings, state)
+    receiver = asyncio.ensure_future(session.receive_loop())
+    try:
+        await session.run(receiver)
+        if receiver.cancelled():
+            return
+        failure = receiver.exception()
+        if isinstance(failure, ProtocolError):
+            await _refuse(websocket, failure.code, failure.field, failure.detail)
+        elif failure is not None:
+            raise failure
+    except (WebSocketDisconnect, OSError, RuntimeError) as exc:
+        # The client went away while we were sending (RuntimeError: send after close).
+        log.debug("websocket closed while sending: %r", exc)
+    except Exception:
+        log.exception("websocket session failed")
+        await _refuse(websocket, Close.INTERNAL, None, "internal error")
+    finally:
+        receiver.cancel()
+        session.close()
+        state.websockets.release(client)
+        state.open.labels("ws").dec()

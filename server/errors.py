@@ -100,6 +100,8 @@ async def _worldgen_handler(request: Request, exc: Exception) -> JSONResponse:
 
 async def _unavailable_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, ServiceUnavailable)
+    if isinstance(exc, Overloaded):
+        request.app.state.metrics.overloaded.inc()
     retry = str(max(1, math.ceil(exc.retry_after)))
     return _error(503, exc.message, None, {"Retry-After": retry})
 

@@ -83,6 +83,8 @@ class WorkerPool:
         self.queue_limit = queue_limit
         self.job_timeout = job_timeout
         self.restarts = 0
+        self.submitted = 0
+        """Jobs created (a single-flight join or a retry does not count)."""
         self._build_delay = build_delay
         self._cache_dir = numba_cache_dir
         self._ctx = multiprocessing.get_context(start_method)
@@ -170,6 +172,7 @@ class WorkerPool:
             loop = asyncio.get_running_loop()
             job = _Job(key, fn, args, loop.create_future())
             job.future.add_done_callback(_ignore_result)
+            self.submitted += 1
             self._jobs[key] = job
             self._pending[key] = job
             self._pump()

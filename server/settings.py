@@ -87,6 +87,7 @@ class Settings(BaseSettings):
     # -- logging ------------------------------------------------------------------------------
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
     json_logs: bool = False
+    access_log: bool = Field(default=False, description="Log every request (costs ~10% throughput)")
 
     @field_validator("cors_origins", mode="before")
     @classmethod

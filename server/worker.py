@@ -62,10 +62,19 @@ def init_worker(ready: Synchronized[int], build_delay: float, numba_cache_dir: s
     import worldgen
 
     worldgen.warm_up()
+    _warm_jobs()
     _build_delay = build_delay
     _ready = ready
     with ready.get_lock():
         ready.value += 1
+
+
+def _warm_jobs() -> None:
+    """Run every job path once (the wire encoders' kernels too), so no request pays a JIT."""
+    for layout in ("compact", "standard"):
+        build_mesh(0, (0, 0, 0), layout, 4, "culled")
+    for padding in (0, 1):
+        build_voxels(0, (0, 0, 0), padding)
 
 
 def wait_ready(expected: int, timeout: float) -> int:
@@ -150,3 +159,8 @@ def sleep_job(seconds: float) -> Result:
 def crash_job() -> Result:
     """Test hook: a job that kills its worker process (as a segfault or the OOM killer would)."""
     os._exit(3)
+
+
+def warm_state() -> tuple[int, bool]:
+    """Test hook: (pid, whether this worker's initializer finished warming up)."""
+    return os.getpid(), _ready is not None

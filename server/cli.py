@@ -1,0 +1,113 @@
+"""The ``worldgen`` command: ``worldgen serve`` runs the HTTP service, ``worldgen map`` draws a map.
+
+Kept light to import (spawned pool workers re-import the console script's module).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import uvicorn
+
+    from .settings import Settings
+
+__all__ = ["build_parser", "main", "uvicorn_config"]
+
+
+def _add_serve(sub: Any) -> None:
+    p = sub.add_parser(
+        "serve",
+        help="run the HTTP service (uvicorn with uvloop and httptools)",
+        description="Run the HTTP service. Options override WORLDGEN_* environment settings.",
+    )
+    p.add_argument("--host", help="interface to listen on (WORLDGEN_HOST, default 127.0.0.1)")
+    p.add_argument("--port", type=int, help="TCP port (WORLDGEN_PORT, default 8000)")
+    p.add_argument("--workers", type=int, help="pool processes (WORLDGEN_WORKERS, default: cores)")
+    p.add_argument("--log-level", help="critical|error|warning|info|debug (WORLDGEN_LOG_LEVEL)")
+    p.add_argument("--json-logs", action="store_true", default=None, help="one JSON object per log line")
+    p.set_defaults(func=_serve)
+
+
+def uvicorn_config(settings: Settings) -> uvicorn.Config:
+    """The uvicorn configuration the service runs with (uvloop, httptools), for ``settings``."""
+    import uvicorn
+
+    from .app import create_app
+    from .logs import log_config
+
+    return uvicorn.Config(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        loop="uvloop",
+        http="httptools",
+        ws="auto",
+        lifespan="on",
+        log_config=log_config(settings.log_level, settings.json_logs),
+        log_level=settings.log_level,
+        access_log=settings.access_log,
+        server_header=False,
+    )
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from .settings import Settings
+
+    overrides = {
+        k: v
+        for k, v in {
+            "host": args.host,
+            "port": args.port,
+            "workers": args.workers,
+            "log_level": args.log_level,
+            "json_logs": args.json_logs,
+        }.items()
+        if v is not None
+    }
+    settings = Settings(**overrides)
+    config = uvicorn_config(settings)
+    host = f"[{settings.host}]" if ":" in settings.host else settings.host
+    base = f"http://{host}:{settings.port}"
+    print(f"worldgen: serving on {base} with {settings.workers} pool workers", flush=True)
+    print(f"worldgen: API docs at {base}/docs, readiness at {base}/readyz", flush=True)
+    print(f"worldgen: viewer at {base}/viewer", flush=True)
+    uvicorn.Server(config).run()
+    return 0
+
+
+def _add_map(sub: Any) -> None:
+    from worldgen import cli as wcli
+
+    build = getattr(wcli, "build_map_parser", None)
+    run = getattr(wcli, "run_map", None)
+    if build is not None and run is not None:
+        p = build(sub)
+        p.set_defaults(func=run)
+        return
+    p = sub.add_parser("map", help="render a preview map (see worldgen.cli)", add_help=False)
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p.set_defaults(func=lambda a: int(wcli.main(["map", *a.rest]) or 0))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="worldgen", description="Procedural voxel world generation.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_serve(sub)
+    _add_map(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    result = args.func(args)
+    return int(result or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,150 @@
+"""WorkerPool with real worker processes: single-flight, bounded queue, cancellation, timeouts and
+restarts after a worker dies."""
+
+from __future__ import annotations
+
+import server_fixtures  # noqa: F401  (sets NUMBA_* before numba is imported)
+
+import asyncio
+import time
+from collections.abc import Coroutine, Iterator
+from typing import Any, TypeVar
+
+import pytest
+
+from server import worker
+from server.errors import BuildTimeout, Overloaded, WorkerCrashed
+from server.pool import WorkerPool
+from worldgen.errors import CoordinateError
+
+T = TypeVar("T")
+
+
+class Harness:
+    """One event loop and one 2-worker pool for the whole module (workers warm up once)."""
+
+    def __init__(self) -> None:
+        self.loop = asyncio.new_event_loop()
+        self.pool = WorkerPool(2, queue_limit=2, job_timeout=5.0)
+        self.run(self.pool.start())
+        self.run(self.wait_ready())
+
+    def run(self, coro: Coroutine[Any, Any, T]) -> T:
+        return self.loop.run_until_complete(asyncio.wait_for(coro, 120))
+
+    async def wait_ready(self) -> None:
+        while not self.pool.ready:
+            await asyncio.sleep(0.05)
+
+    def close(self) -> None:
+        self.run(self.pool.close())
+        self.loop.close()
+
+
+@pytest.fixture(scope="module")
+def h() -> Iterator[Harness]:
+    harness = Harness()
+    try:
+        yield harness
+    finally:
+        harness.close()
+
+
+def test_every_worker_ran_its_initializer(h: Harness) -> None:
+    async def probe() -> set[tuple[int, bool]]:
+        return set(
+            await asyncio.gather(*(h.pool.run(("state", i), _slow_state, 0.3) for i in range(2)))
+        )
+
+    states = h.run(probe())
+    assert len({pid for pid, _ in states}) == 2
+    assert all(warm for _, warm in states)
+
+
+def _slow_state(seconds: float) -> tuple[int, bool]:
+    time.sleep(seconds)
+    return worker.warm_state()
+
+
+def test_single_flight_shares_one_job(h: Harness) -> None:
+    async def go() -> list[Any]:
+        before = h.pool.submitted
+        results = await asyncio.gather(*(h.pool.run("same", worker.sleep_job, 0.2) for _ in range(5)))
+        assert h.pool.submitted == before + 1
+        return results
+
+    assert h.run(go()) == [(b"", ())] * 5
+
+
+def test_full_queue_refuses_at_once(h: Harness) -> None:
+    async def go() -> None:
+        jobs = [asyncio.ensure_future(h.pool.run(("q", i), worker.sleep_job, 0.5)) for i in range(4)]
+        await asyncio.sleep(0.05)
+        assert h.pool.running() == 2 and h.pool.queue_depth() == 2
+        t0 = time.monotonic()
+        with pytest.raises(Overloaded) as info:
+            await h.pool.run(("q", 99), worker.sleep_job, 0.5)
+        assert time.monotonic() - t0 < 0.1
+        assert info.value.retry_after >= 1
+        # Joining a job already queued is not refused.
+        joined = asyncio.ensure_future(h.pool.run(("q", 3), worker.sleep_job, 0.5))
+        await asyncio.gather(*jobs, joined)
+
+    h.run(go())
+
+
+def test_cancelled_waiter_drops_its_queued_job(h: Harness) -> None:
+    async def go() -> None:
+        busy = [asyncio.ensure_future(h.pool.run(("busy", i), worker.sleep_job, 0.4)) for i in range(2)]
+        await asyncio.sleep(0.05)
+        queued = asyncio.ensure_future(h.pool.run("dropme", worker.sleep_job, 0.4))
+        shared_a = asyncio.ensure_future(h.pool.run("shared", worker.sleep_job, 0.1))
+        shared_b = asyncio.ensure_future(h.pool.run("shared", worker.sleep_job, 0.1))
+        await asyncio.sleep(0.05)
+        assert h.pool.queue_depth() == 2
+        queued.cancel()
+        shared_a.cancel()  # shared_b still waits: the job stays
+        await asyncio.sleep(0)
+        assert h.pool.queue_depth() == 1
+        assert await shared_b == (b"", ())
+        await asyncio.gather(*busy)
+        with pytest.raises(asyncio.CancelledError):
+            await queued
+
+    h.run(go())
+
+
+def test_library_errors_come_back_as_themselves(h: Harness) -> None:
+    with pytest.raises(CoordinateError) as info:
+        h.run(h.pool.run("bad", worker.build_voxels, 1, (0, 999, 0), 1))
+    assert info.value.field == "cy"
+
+
+def test_job_timeout(h: Harness) -> None:
+    pool = h.pool
+    old, pool.job_timeout = pool.job_timeout, 0.3
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(BuildTimeout):
+            h.run(pool.run("slow", worker.sleep_job, 1.5))
+        assert time.monotonic() - t0 < 1.0
+    finally:
+        pool.job_timeout = old
+    # The slot frees itself when the worker finishes; the pool keeps working.
+    assert h.run(pool.run("after-timeout", worker.sleep_job, 0.0)) == (b"", ())
+
+
+def test_dead_worker_restarts_the_pool(h: Harness) -> None:
+    async def go() -> None:
+        pool = h.pool
+        before = pool.restarts
+        innocent = asyncio.ensure_future(pool.run("innocent", worker.sleep_job, 0.5))
+        await asyncio.sleep(0.05)
+        with pytest.raises(WorkerCrashed):
+            await pool.run("poison", worker.crash_job)
+        assert pool.restarts == before + 2  # crashed, retried once, crashed again
+        assert await innocent == (b"", ())  # interrupted by the crash, retried
+        await h.wait_ready()
+        assert await pool.run("after-crash", worker.sleep_job, 0.0) == (b"", ())
+
+    h.run(go())

@@ -6,8 +6,6 @@ Nothing is created at import time; the pool starts in the lifespan (warming in t
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -18,7 +16,7 @@ from .cache import ResponseCache
 from .errors import install_error_handlers
 from .metrics import Metrics, MetricsMiddleware
 from .pool import WorkerPool
-from .routes import chunks, meta
+from .routes import chunks, meta, stream, ws
 from .service import ChunkService
 from .settings import Settings
 
@@ -30,12 +28,6 @@ Every chunk payload is a pure function of (generator version, wire format versio
 options): responses carry a strong ETag and `Cache-Control: immutable`. Errors are JSON
 `{"detail": ..., "field": ...}` where `field` names the offending parameter.
 """
-
-
-def _optional_routers() -> list[str]:
-    """The streaming routers, included when their modules exist."""
-    names = ("server.routes.stream", "server.routes.ws")
-    return [name for name in names if importlib.util.find_spec(name) is not None]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -84,9 +76,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     app.include_router(chunks.router)
     app.include_router(meta.router)
-    for name in _optional_routers():
-        module = importlib.import_module(name)
-        app.include_router(module.router)
+    app.include_router(stream.router)
+    app.include_router(ws.router)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

@@ -82,17 +82,10 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _add_map(sub: Any) -> None:
-    from worldgen import cli as wcli
+    """``worldgen map``: the library's own command (worldgen.cli), unchanged."""
+    from worldgen.cli import add_map_command
 
-    build = getattr(wcli, "build_map_parser", None)
-    run = getattr(wcli, "run_map", None)
-    if build is not None and run is not None:
-        p = build(sub)
-        p.set_defaults(func=run)
-        return
-    p = sub.add_parser("map", help="render a preview map (see worldgen.cli)", add_help=False)
-    p.add_argument("rest", nargs=argparse.REMAINDER)
-    p.set_defaults(func=lambda a: int(wcli.main(["map", *a.rest]) or 0))
+    add_map_command(sub)
 
 
 def build_parser() -> argparse.ArgumentParser:

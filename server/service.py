@@ -80,11 +80,8 @@ def variant_etag(etag: str, encoding: Encoding) -> str:
 
 def _versions() -> tuple[int, int]:
     from worldgen.version import GENERATOR_VERSION
+    from worldgen.wire import FORMAT_VERSION
 
-    try:
-        from worldgen.wire import FORMAT_VERSION
-    except ImportError:  # the wire module has not landed yet: version 1 is the documented one
-        FORMAT_VERSION = 1
     return int(GENERATOR_VERSION), int(FORMAT_VERSION)
 
 

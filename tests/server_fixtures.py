@@ -14,12 +14,6 @@ stop it with ``.stop()`` (or use it as a context manager).
 
 from __future__ import annotations
 
-import os
-
-# Before numba is imported anywhere in this process (the tests compare with the library directly).
-os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.path.dirname(os.path.dirname(__file__)), ".numba_cache"))
-
 import socket
 import threading
 import time

@@ -3,8 +3,6 @@ restarts after a worker dies."""
 
 from __future__ import annotations
 
-import server_fixtures  # noqa: F401  (sets NUMBA_* before numba is imported)
-
 import asyncio
 import time
 from collections.abc import Coroutine, Iterator

@@ -24,6 +24,7 @@ from worldgen.coords import (
 from worldgen.errors import OptionError
 from worldgen.seeds import MAX_SEED_TEXT
 from worldgen.version import GENERATOR_VERSION
+from worldgen.wire import FORMAT_VERSION
 
 from ..deps import Chunks, Seed, SettingsDep
 from ..errors import ErrorBody
@@ -40,14 +41,6 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
     503: {"model": ErrorBody, "description": "Overloaded or timed out; see Retry-After"},
 }
 _SHORT_CACHE = "public, max-age=3600"
-
-
-def _format_version() -> int:
-    try:
-        from worldgen.wire import FORMAT_VERSION
-    except ImportError:
-        return 1
-    return int(FORMAT_VERSION)
 
 
 def blocks_json() -> bytes:
@@ -83,7 +76,7 @@ async def get_info(request: Request, settings: SettingsDep) -> dict[str, Any]:
             "api": 1,
             "package": package,
             "generator": GENERATOR_VERSION,
-            "wire_format": _format_version(),
+            "wire_format": FORMAT_VERSION,
         },
         "chunk_size": CHUNK_SIZE,
         "padded_size": PADDED_SIZE,

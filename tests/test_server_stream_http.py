@@ -1,0 +1,189 @@
+"""HTTP streams against a real uvicorn on loopback with a real process pool (tests/server_fixtures.py)."""
+# ruff: noqa: F811  (test functions take the imported `server` fixture by name)
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import httpx
+import pytest
+from _stream_helpers import library_mesh, metric, open_raw_stream, stream_coords, wait_until
+from server_fixtures import RunningServer, server, start_server  # noqa: F401  (pytest fixture)
+
+from server.ordering import Region, normalise_direction, order_coords, plan
+from worldgen.coords import ChunkCoord
+from worldgen.wire import decode_frame
+
+SEED = "stream-http"
+STREAM = f"/v1/worlds/{SEED}/stream"
+
+
+def ring(centre: ChunkCoord, coord: ChunkCoord) -> bool:
+    return max(abs(a - b) for a, b in zip(coord, centre, strict=True)) <= 1
+
+
+def check_nearest_first(got: list[ChunkCoord], expected: list[ChunkCoord], window: int) -> None:
+    """Jobs are submitted in plan order with at most ``window`` in flight, so the i-th frame to
+    arrive is at most ``window - 1`` places later in the plan than i."""
+    rank = {c: i for i, c in enumerate(expected)}
+    assert sorted(got) == sorted(expected), "every chunk exactly once"
+    for i, c in enumerate(got):
+        assert rank[c] < i + window, f"frame {i} is {c}, plan position {rank[c]}"
+
+
+def test_get_stream_is_nearest_first_complete_and_byte_identical(server: RunningServer) -> None:
+    centre = ChunkCoord(3, 0, -2)
+    r = httpx.get(
+        server.url + STREAM, params={"cx": 3, "cy": 0, "cz": -2, "radius": 3, "vradius": 1}, timeout=60
+    )
+    assert r.status_code == 200
+    assert r.headers["content-type"] == "application/vnd.voxel-worldgen.frames.v1"
+    frames = stream_coords(r.content)
+    expected = plan(Region(centre, 3, 1))
+    assert int(r.headers["x-chunk-count"]) == len(expected) == len(frames) == 29 * 3
+    got = [c for c, _ in frames]
+    check_nearest_first(got, expected, server.settings.stream_window)
+    n_ring = sum(ring(centre, c) for c in expected)
+    assert all(ring(centre, c) for c in got[: n_ring - server.settings.stream_window + 1])
+    for coord, payload in frames:
+        assert payload == library_mesh(SEED, coord), coord
+
+
+def test_get_stream_with_options_and_view_direction(server: RunningServer) -> None:
+    params = {"cx": 0, "cy": 1, "cz": 0, "radius": 2, "vradius": 0, "dir": "1,0,0.5"}
+    params |= {"layout": "standard", "ao": 3, "mesher": "greedy"}
+    r = httpx.get(server.url + STREAM, params=params, timeout=60)
+    assert r.status_code == 200
+    frames = stream_coords(r.content)
+    expected = plan(Region(ChunkCoord(0, 1, 0), 2, 0), normalise_direction([1, 0, 0.5]))
+    check_nearest_first([c for c, _ in frames], expected, server.settings.stream_window)
+    for coord, payload in frames:
+        assert payload == library_mesh(SEED, coord, layout="standard", ao=3, mesher="greedy"), coord
+
+
+def test_post_stream_sends_each_listed_chunk_once(server: RunningServer) -> None:
+    coords = [[5, 0, 5], [0, 0, 0], [5, 0, 5], [2, -1, 0], [0, 0, 0], [-7, 2, 3]]
+    r = httpx.post(server.url + STREAM, json={"coords": coords, "centre": [0, 0, 0], "ao": 3}, timeout=60)
+    assert r.status_code == 200
+    frames = stream_coords(r.content)
+    expected = order_coords([ChunkCoord(*c) for c in coords], ChunkCoord(0, 0, 0))
+    assert int(r.headers["x-chunk-count"]) == 4
+    check_nearest_first([c for c, _ in frames], expected, server.settings.stream_window)
+    for coord, payload in frames:
+        assert payload == library_mesh(SEED, coord, ao=3)
+
+
+MALFORMED = [
+    # (method, params or json body, status, field)
+    ("GET", {"cx": 0, "cy": 0, "cz": 0}, 422, "radius"),
+    ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 9999}, 422, "radius"),
+    ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": -1}, 422, "radius"),
+    ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "vradius": 99}, 422, "vradius"),
+    ("GET", {"cx": 0, "cy": 99, "cz": 0, "radius": 2}, 422, "cy"),
+    ("GET", {"cx": "east", "cy": 0, "cz": 0, "radius": 2}, 422, "cx"),
+    ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "dir": "0,0,0"}, 422, "dir"),
+    ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "dir": "1,x,0"}, 422, "dir"),
+    ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "dir": "1,0"}, 422, "dir"),
+    ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "layout": "fancy"}, 422, "layout"),
+    ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "ao": 5}, 422, "ao"),
+    ("POST", {"coords": []}, 422, "coords"),
+    ("POST", {"coords": [[0, 99, 0]]}, 422, "coords"),
+    ("POST", {"coords": [[0, 0]]}, 422, "coords"),
+    ("POST", {"coords": [[0, 0, 0]], "mesher": "smooth"}, 422, "mesher"),
+    ("POST", {"coords": [[0, 0, 0]], "colour": 1}, 422, "colour"),
+    ("POST", {"coords": [[0, 0, 0]], "dir": [1, 0, 0]}, 422, "dir"),
+    ("POST", {"coords": [[0, 0, 0]] * 1025}, 422, "coords"),
+]
+
+
+@pytest.mark.parametrize(("method", "payload", "status", "field"), MALFORMED)
+def test_malformed_stream_requests(
+    server: RunningServer, method: str, payload: dict, status: int, field: str
+) -> None:
+    if method == "GET":
+        r = httpx.get(server.url + STREAM, params=payload, timeout=10)
+    else:
+        r = httpx.post(server.url + STREAM, json=payload, timeout=10)
+    assert r.status_code == status, r.text
+    body = r.json()
+    assert body["field"] == field, body
+    assert field in body["detail"]
+
+
+def test_post_body_not_json_and_too_large(server: RunningServer) -> None:
+    r = httpx.post(server.url + STREAM, content=b"{not json", timeout=10)
+    assert r.status_code == 422
+    r = httpx.post(
+        server.url + STREAM, content=b" " * (server.settings.stream_max_body_bytes + 1), timeout=10
+    )
+    assert r.status_code == 413
+    assert "larger than" in r.json()["detail"]
+
+
+# -- limits and cancellation: a server of its own, with slow builds so that timing is unambiguous ----
+
+BUILD_DELAY = 0.5
+
+
+@pytest.fixture(scope="module")
+def slow() -> Iterator[RunningServer]:
+    with start_server(build_delay=BUILD_DELAY, stream_window=4, max_streams_per_client=2) as running:
+        yield running
+
+
+def _pool_idle(url: str) -> bool:
+    return metric(url, "worldgen_queue_depth") == 0 and metric(url, "worldgen_jobs_in_flight") == 0
+
+
+def test_disconnect_cancels_queued_builds(slow: RunningServer) -> None:
+    assert wait_until(lambda: _pool_idle(slow.url), 10)
+    cancelled_before = metric(slow.url, "worldgen_stream_builds_cancelled_total", 'protocol="http"')
+    frames = 0
+    with (
+        httpx.Client(timeout=30) as client,
+        client.stream(
+            "GET", slow.url + "/v1/worlds/cancel-http/stream", params={"cx": 0, "cy": 0, "cz": 0, "radius": 6}
+        ) as r,
+    ):
+        assert r.status_code == 200
+        assert int(r.headers["x-chunk-count"]) > 100
+        buf = b""
+        for part in r.iter_bytes():
+            buf += part
+            while len(buf) >= 24:
+                try:
+                    _, end = decode_frame(buf)
+                except ValueError:
+                    break
+                buf, frames = buf[end:], frames + 1
+            if frames >= 2:
+                break
+        # Leaving the block without reading the rest closes the connection.
+    # The server notices at once (it listens for http.disconnect) and withdraws the queued jobs;
+    # the two jobs already in the workers finish within one build delay, and nothing else starts.
+    assert wait_until(lambda: metric(slow.url, "worldgen_streams_open", 'protocol="http"') == 0, 2)
+    assert metric(slow.url, "worldgen_queue_depth") == 0
+    assert wait_until(lambda: _pool_idle(slow.url), BUILD_DELAY + 1.0)
+    cancelled = (
+        metric(slow.url, "worldgen_stream_builds_cancelled_total", 'protocol="http"') - cancelled_before
+    )
+    assert cancelled >= 2  # at least the queued ones of the window of 4
+    assert not wait_until(lambda: not _pool_idle(slow.url), 1.0), "the pool kept building for a gone client"
+
+
+def test_concurrent_streams_per_client_are_limited(slow: RunningServer) -> None:
+    path = "/v1/worlds/limit-http/stream?cx=0&cy=0&cz=0&radius=6"
+    held = [open_raw_stream(slow.url, path) for _ in range(2)]
+    try:
+        assert all(b" 200 " in head.split(b"\r\n", 1)[0] for _, head in held)
+        r = httpx.get(slow.url + path, timeout=10)
+        assert r.status_code == 429
+        assert r.headers["retry-after"] == "1"
+        assert "too many concurrent streams" in r.json()["detail"]
+    finally:
+        for sock, _ in held:
+            sock.close()
+    assert wait_until(lambda: metric(slow.url, "worldgen_streams_open", 'protocol="http"') == 0, 3)
+    r = httpx.get(slow.url + "/v1/worlds/limit-http/stream?cx=0&cy=0&cz=0&radius=0", timeout=30)
+    assert r.status_code == 200
+    assert len(stream_coords(r.content)) == 1

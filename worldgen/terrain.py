@@ -10,7 +10,8 @@ Pipeline for one padded chunk (34^3, origin ``32c - 1``):
 2. :func:`fill_terrain`: 3D noise (overhangs, cheese caves, spaghetti caves) on an 8^3 lattice,
    evaluated only where some voxel needs it, interpolated per voxel; then surface blocks by biome,
    water below sea level, ice on frozen seas. Caves keep a solid crust below the surface (thicker
-   under water), so the sea never drains into a cave.
+   under water) and, below sea level, under the lowest surface of the four neighbouring columns,
+   so the sea never drains into a cave.
 3. ores and trees (:mod:`worldgen.features`).
 """
 
@@ -60,9 +61,9 @@ SNOW_LINE = 175.0  # exposed rock above ``SNOW_LINE - 40 * temperature`` gets sn
 GRASS_LINE = 120.0  # exposed mountain rock below this gets the biome's top block
 
 CHEESE_FREQ = (1.0 / 90.0, 1.0 / 50.0)
-CHEESE_THRESHOLD = 0.6
+CHEESE_THRESHOLD = 0.5
 SPAGHETTI_FREQ = (1.0 / 64.0, 1.0 / 40.0)
-SPAGHETTI_WIDTH = 0.055
+SPAGHETTI_WIDTH = 0.07
 OVERHANG_FREQ = (1.0 / 48.0, 1.0 / 32.0)
 
 _OCEAN_FLOOR = np.zeros(32, dtype=np.uint8)
@@ -265,6 +266,13 @@ def fill_terrain(
             t = climate[x + margin, z + margin, 0]
             crust = CRUST_LAND if g > SEA_LEVEL + 2 else CRUST_SEA
             caves = oy < h - crust and oy + ny > CAVE_FLOOR
+            # Below sea level a cave must also stay under the lowest possible surface of the four
+            # neighbouring columns, so no cave voxel ever touches sea water sideways.
+            low = h - a
+            for dx, dz in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                q = height[x + margin + dx, z + margin + dz] - amp[x + margin + dx, z + margin + dz]
+                low = min(low, q)
+            sea_cave_top = low - crust
             for k in range(4):
                 if (k < 3 and not caves) or (k == 3 and a == 0.0):
                     continue
@@ -330,6 +338,8 @@ def fill_terrain(
                 for wy in range(ya, yb):
                     y = wy - oy
                     if not solid[y] or not (wy < h - crust and wy > CAVE_FLOOR):
+                        continue
+                    if wy < SEA_LEVEL and not wy < sea_cave_top:
                         continue
                     if (cheese and _lerp_col(col, 0, ly0, wy) > CHEESE_THRESHOLD) or (
                         spag

@@ -1,0 +1,33 @@
+"""Test-wide set-up: numba settings before any kernel is imported, and shared worldgen fixtures."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _numba_cache_dir() -> str:
+    # Same rule as scripts/numba-cache-dir: keyed by the library sources (numba's cache does not see
+    # edits to modules a kernel calls).
+    h = hashlib.sha1()
+    for p in sorted((ROOT / "worldgen").glob("*.py")):
+        h.update(p.read_bytes())
+    return str(ROOT / ".numba_cache" / h.hexdigest()[:12])
+
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+os.environ.setdefault("NUMBA_CACHE_DIR", _numba_cache_dir())
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import pytest  # noqa: E402
+
+from worldgen import World  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def world() -> World:
+    return World("hello")

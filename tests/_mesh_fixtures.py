@@ -11,6 +11,8 @@ import numpy as np
 import numpy.typing as npt
 
 from worldgen.blocks import Block
+from worldgen.meshing import ChunkMesh
+from worldgen.wire import decode_mesh
 
 U8 = npt.NDArray[np.uint8]
 
@@ -82,3 +84,58 @@ def random_padded(rng: np.random.Generator, blocks: tuple[int, ...], density: fl
     solid = rng.random((34, 34, 34)) < density
     ids = rng.choice(np.array(blocks, np.uint8), size=(34, 34, 34))
     return np.where(solid, ids, 0).astype(np.uint8)
+
+
+# ----------------------------------------------------------------------------- mesh -> comparable keys
+
+_FACE_OF_NORMAL = {(1, 0, 0): 0, (-1, 0, 0): 1, (0, 1, 0): 2, (0, -1, 0): 3, (0, 0, 1): 4, (0, 0, -1): 5}
+_PASS_NAMES = ("opaque", "cutout", "translucent")
+
+
+def _canon(t: tuple[tuple[int, int, int], ...]) -> tuple[tuple[int, int, int], ...]:
+    i = t.index(min(t))
+    return (t[i], t[(i + 1) % 3], t[(i + 2) % 3])
+
+
+def keys_from_mesh(mesh: ChunkMesh, shift: tuple[int, int, int] = (0, 0, 0)) -> list[tuple[object, ...]]:
+    """Reference-comparable keys (see reference_mesher.face_key) from a ChunkMesh's quad arrays."""
+    keys = []
+    for name, sub in zip(_PASS_NAMES, mesh.passes, strict=True):
+        corners = sub.corners().tolist()
+        for q, (cell, f, b, ao, flip) in enumerate(
+            zip(sub.position.tolist(), sub.face.tolist(), sub.block.tolist(), sub.ao.tolist(),
+                sub.flipped.tolist(), strict=True)
+        ):  # fmt: skip
+            c = [tuple(v + s for v, s in zip(p, shift, strict=True)) for p in corners[q]]
+            tris = (
+                ((c[0], c[1], c[3]), (c[1], c[2], c[3])) if flip else ((c[0], c[1], c[2]), (c[0], c[2], c[3]))
+            )
+            cell_s = tuple(v + s for v, s in zip(cell, shift, strict=True))
+            keys.append((name, cell_s, f, b, tuple(ao), tuple(c), tuple(sorted(_canon(t) for t in tris))))
+    return keys
+
+
+def keys_from_wire(data: bytes, shift: tuple[int, int, int] = (0, 0, 0)) -> list[tuple[object, ...]]:
+    """The same keys rebuilt from an encoded mesh alone: vertex buffers and index buffers as sent."""
+    dec = decode_mesh(data)
+    keys: list[tuple[object, ...]] = []
+    for name, sub in zip(_PASS_NAMES, dec.passes, strict=True):
+        n = len(sub)
+        if n == 0:
+            continue
+        pos = np.rint(sub.positions()).astype(np.int64).reshape(n, 4, 3) + np.array(shift)
+        packed = sub.ao_packed().reshape(n, 4)
+        assert (packed == packed[:, :1]).all(), "all 4 vertices of a face carry the same AO byte"
+        ao = ((packed[:, 0, None] >> np.array([0, 2, 4, 6])) & 3).tolist()
+        block = sub.block().reshape(n, 4)[:, 0].tolist()
+        normal = np.sign(np.cross(pos[:, 1] - pos[:, 0], pos[:, 3] - pos[:, 0]))
+        cell = (pos.min(axis=1) - np.maximum(normal, 0)).tolist()
+        flat = (sub.positions().astype(np.int64) + np.array(shift)).tolist()
+        idx = sub.indices.astype(np.int64).reshape(n, 6).tolist()
+        corners = pos.tolist()
+        for q in range(n):
+            f = _FACE_OF_NORMAL[tuple(normal[q].tolist())]
+            tris = [_canon(tuple(tuple(flat[i]) for i in idx[q][3 * t : 3 * t + 3])) for t in range(2)]
+            c = tuple(tuple(p) for p in corners[q])
+            keys.append((name, tuple(cell[q]), f, block[q], tuple(ao[q]), c, tuple(sorted(tris))))
+    return keys

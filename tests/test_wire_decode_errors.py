@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import struct
 from collections.abc import Callable
 
@@ -141,10 +142,8 @@ VALID = [MESH["compact"], MESH["standard"], VOXELS, FRAMES]
 
 
 def must_not_crash(fn: Callable[[bytes], object], data: bytes) -> None:
-    try:
+    with contextlib.suppress(DecodeError):
         fn(data)
-    except DecodeError:
-        pass
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

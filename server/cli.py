@@ -6,6 +6,7 @@ Kept light to import (spawned pool workers re-import the console script's module
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -77,7 +78,9 @@ def _serve(args: argparse.Namespace) -> int:
     print(f"worldgen: serving on {base} with {settings.workers} pool workers", flush=True)
     print(f"worldgen: API docs at {base}/docs, readiness at {base}/readyz", flush=True)
     print(f"worldgen: viewer at {base}/viewer", flush=True)
-    uvicorn.Server(config).run()
+    # uvicorn re-raises the captured Ctrl-C after its graceful shutdown.
+    with contextlib.suppress(KeyboardInterrupt):
+        uvicorn.Server(config).run()
     return 0
 
 

@@ -139,8 +139,8 @@ async def get_map(
     seed: Seed,
     x0: Annotated[int, Query(ge=-VOXEL_XZ_LIMIT, le=VOXEL_XZ_LIMIT - 1, description="West edge")] = 0,
     z0: Annotated[int, Query(ge=-VOXEL_XZ_LIMIT, le=VOXEL_XZ_LIMIT - 1, description="North edge")] = 0,
-    width: Annotated[int, Query(ge=1, description="Pixels (<= max_map_size)")] = 256,
-    height: Annotated[int, Query(ge=1, description="Pixels (<= max_map_size)")] = 256,
+    width: Annotated[int, Query(ge=1, description="Pixels (<= max_map_size)")] = 128,
+    height: Annotated[int, Query(ge=1, description="Pixels (<= max_map_size)")] = 128,
     scale: Annotated[int, Query(ge=1, description="Voxels per pixel (<= max_map_scale)")] = 1,
 ) -> Response:
     if width > settings.max_map_size:

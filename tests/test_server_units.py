@@ -1,0 +1,93 @@
+"""Small pure pieces of the server: settings from the environment, the LRU byte budget, content
+negotiation, ETag comparison, error locations, and the app factory's lack of import-time state."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from server.cache import ResponseCache
+from server.errors import field_of_loc
+from server.http import etag_matches, negotiate_encoding
+from server.service import Body, variant_etag
+from server.settings import Settings
+
+
+def test_settings_from_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("WORLDGEN_PORT", "9001")
+    monkeypatch.setenv("WORLDGEN_CORS_ORIGINS", "https://a.example, https://b.example")
+    monkeypatch.setenv("WORLDGEN_JSON_LOGS", "true")
+    monkeypatch.setenv("WORLDGEN_LOG_LEVEL", "DEBUG")
+    s = Settings()
+    assert s.port == 9001
+    assert s.cors_origins == ["https://a.example", "https://b.example"]
+    assert s.json_logs is True and s.log_level == "debug"
+    monkeypatch.setenv("WORLDGEN_CORS_ORIGINS", '["https://c.example"]')
+    assert Settings().cors_origins == ["https://c.example"]
+
+
+def test_settings_defaults(monkeypatch: pytest.MonkeyPatch) -> None:
+    for key in list(os.environ):
+        if key.startswith("WORLDGEN_"):
+            monkeypatch.delenv(key)
+    s = Settings()
+    assert s.workers == (os.cpu_count() or 1)
+    assert s.cors_origins == []
+    assert s.host == "127.0.0.1"
+
+
+def test_settings_reject_bad_values(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("WORLDGEN_WORKERS", "0")
+    with pytest.raises(ValueError, match="workers"):
+        Settings()
+
+
+def test_cache_byte_budget_evicts_least_recently_used() -> None:
+    cache = ResponseCache(max_bytes=3100)
+    bodies = [Body(bytes(800), f'"{i}"') for i in range(3)]
+    for b in bodies:
+        cache.put(b)
+    assert len(cache) == 3 and cache.nbytes <= 3100
+    assert cache.get('"0"') is bodies[0]  # 0 is now the most recent
+    cache.put(Body(bytes(800), '"3"'))
+    assert cache.get('"1"') is None and cache.get('"0"') is bodies[0]
+    cache.put_variant('"0"', "gzip", bytes(700))
+    assert cache.nbytes <= 3100
+    assert cache.get_variant('"0"', "gzip") == bytes(700)
+    cache.put(Body(bytes(5000), '"huge"'))  # larger than the budget: never stored
+    assert cache.get('"huge"') is None
+
+
+def test_negotiate_encoding() -> None:
+    assert negotiate_encoding(None) == "identity"
+    assert negotiate_encoding("gzip, deflate, br, zstd") == "zstd"
+    assert negotiate_encoding("zstd;q=0, gzip;q=0.5") == "gzip"
+    assert negotiate_encoding("GZIP") == "gzip"
+    assert negotiate_encoding("gzip;q=oops") == "identity"
+    assert negotiate_encoding("*") == "gzip"
+    assert negotiate_encoding("br, identity") == "identity"
+
+
+def test_etag_matching_and_variants() -> None:
+    assert variant_etag('"abc"', "gzip") == '"abc-gzip"'
+    assert variant_etag('"abc"', "identity") == '"abc"'
+    assert etag_matches('W/"abc", "x"', '"abc"')
+    assert etag_matches("*", '"abc"')
+    assert not etag_matches('"abc-gzip"', '"abc"')
+    assert not etag_matches(None, '"abc"')
+
+
+def test_field_of_loc() -> None:
+    assert field_of_loc(("path", "cx")) == "cx"
+    assert field_of_loc(["query", "layout"]) == "layout"
+    assert field_of_loc(("body", "coords", 3, "cx")) == "coords.cx"
+    assert field_of_loc(()) is None
+
+
+def test_create_app_starts_nothing() -> None:
+    from server.app import create_app
+
+    app = create_app(Settings(workers=1))
+    assert not hasattr(app.state, "pool")  # the pool exists only inside the lifespan
+    assert "/v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}/mesh" in app.openapi()["paths"]

@@ -127,7 +127,7 @@ BUILD_DELAY = 0.5
 
 @pytest.fixture(scope="module")
 def slow() -> Iterator[RunningServer]:
-    with start_server(build_delay=BUILD_DELAY, stream_window=4, max_streams_per_client=2) as running:
+    with start_server(build_delay=BUILD_DELAY, stream_window=8, max_streams_per_client=2) as running:
         yield running
 
 
@@ -163,11 +163,11 @@ def test_disconnect_cancels_queued_builds(slow: RunningServer) -> None:
     # the two jobs already in the workers finish within one build delay, and nothing else starts.
     assert wait_until(lambda: metric(slow.url, "worldgen_streams_open", 'protocol="http"') == 0, 2)
     assert metric(slow.url, "worldgen_queue_depth") == 0
-    assert wait_until(lambda: _pool_idle(slow.url), BUILD_DELAY + 1.0)
+    assert wait_until(lambda: _pool_idle(slow.url), BUILD_DELAY + 0.4)
     cancelled = (
         metric(slow.url, "worldgen_stream_builds_cancelled_total", 'protocol="http"') - cancelled_before
     )
-    assert cancelled >= 2  # at least the queued ones of the window of 4
+    assert cancelled >= 6  # at least the queued ones of the window of 8
     assert not wait_until(lambda: not _pool_idle(slow.url), 1.0), "the pool kept building for a gone client"
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import socket
 import threading
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -104,11 +103,25 @@ def start_server(*, wait: bool = True, **overrides: Any) -> RunningServer:
     return running
 
 
+_shared: RunningServer | None = None
+
+
+def _stop_shared() -> None:
+    global _shared
+    if _shared is not None:
+        _shared.stop()
+        _shared = None
+
+
 @pytest.fixture(scope="session")
-def server() -> Iterator[RunningServer]:
-    """The shared server: 2 pool workers, ready (every worker warmed up)."""
-    running = start_server()
-    try:
-        yield running
-    finally:
-        running.stop()
+def server(request: pytest.FixtureRequest) -> RunningServer:
+    """The shared server: 2 pool workers, ready (every worker warmed up).
+
+    Each test module that imports this fixture gets its own fixture definition from pytest, so the
+    instance is kept here: one server per session however many modules use it.
+    """
+    global _shared
+    if _shared is None:
+        _shared = start_server()
+    request.addfinalizer(_stop_shared)
+    return _shared

@@ -14,9 +14,9 @@ def test_public_names_are_pinned() -> None:
         [
             "BIOMES", "BLOCKS", "CHUNK_SIZE", "CHUNK_X_RANGE", "CHUNK_Y_RANGE", "CHUNK_Z_RANGE",
             "GENERATOR_VERSION", "PADDED_SIZE", "VOXEL_XZ_LIMIT", "VOXEL_Y_RANGE", "Biome", "BiomeInfo",
-            "Block", "BlockInfo", "ChunkCoord", "ColumnInfo", "CoordinateError", "DecodeError",
+            "Block", "BlockInfo", "ChunkCoord", "ChunkMesh", "ColumnInfo", "CoordinateError", "DecodeError",
             "OptionError", "RenderClass", "SeedError", "World", "WorldgenError", "check_chunk_coord",
-            "seed_to_int", "warm_up",
+            "mesh_chunk", "seed_to_int", "warm_up",
         ]
     )
     for name in worldgen.__all__:

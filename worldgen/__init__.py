@@ -21,6 +21,7 @@ from .coords import (
     check_chunk_coord,
 )
 from .errors import CoordinateError, DecodeError, OptionError, SeedError, WorldgenError
+from .meshing import ChunkMesh, mesh_chunk
 from .seeds import seed_to_int
 from .version import GENERATOR_VERSION
 from .warmup import warm_up
@@ -42,6 +43,7 @@ __all__ = [
     "Block",
     "BlockInfo",
     "ChunkCoord",
+    "ChunkMesh",
     "ColumnInfo",
     "CoordinateError",
     "DecodeError",
@@ -51,6 +53,7 @@ __all__ = [
     "World",
     "WorldgenError",
     "check_chunk_coord",
+    "mesh_chunk",
     "seed_to_int",
     "warm_up",
 ]

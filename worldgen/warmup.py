@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
-
 __all__ = ["warm_up"]
 
 
@@ -19,11 +17,8 @@ def warm_up() -> None:
     w.chunk_voxels(0, 0, 0)  # surface path: columns, terrain, ores, trees
     w.chunk_voxels(0, -20, 0)  # deep path
     w.column(0, 0)
-    try:  # the mesher and wire format are warmed when present
-        meshing = importlib.import_module("worldgen.meshing")
-    except ImportError:
-        return
-    padded = w.chunk_voxels(0, 0, 0)
-    for ao in (3, 4):
-        for mesher in ("culled", "greedy"):
-            meshing.mesh_chunk(padded, ao=ao, mesher=mesher)
+    for layout in ("compact", "standard"):
+        for ao in (3, 4):
+            for mesher in ("culled", "greedy"):
+                w.chunk_mesh(0, 0, 0, layout=layout, ao=ao, mesher=mesher)
+    w.chunk_voxels_encoded(0, 0, 0)

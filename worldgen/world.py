@@ -124,6 +124,32 @@ class World:
         place_trees(self._seed_u, ox, oy, oz, ox - m, oz - m, cols.ground, cols.amp, cols.biome, out)
         return out
 
+    # -- meshes and encodings -----------------------------------------------------------------
+
+    def chunk_mesh(
+        self, cx: int, cy: int, cz: int, *, layout: str = "compact", ao: int = 4, mesher: str = "culled"
+    ) -> bytes:
+        """The chunk's mesh encoded in wire format v1 (docs/wire-format.md), ready to send.
+
+        ``layout``: ``"compact"`` (8 bytes per vertex, default) or ``"standard"`` (float32 position +
+        float16x4 UV, 20 bytes); ``ao``: 4 (0fps, default) or 3 (the seed devlog's 3 levels);
+        ``mesher``: ``"culled"`` (default) or ``"greedy"``.
+        """
+        from .meshing import mesh_chunk
+        from .wire import LAYOUTS, encode_mesh
+
+        if layout not in LAYOUTS:  # checked before the fill so bad options cost nothing
+            raise OptionError("layout", f"must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+        coord = check_chunk_coord(cx, cy, cz)
+        mesh = mesh_chunk(self._fill_padded(coord), ao=ao, mesher=mesher)
+        return encode_mesh(mesh, coord, layout=layout)
+
+    def chunk_voxels_encoded(self, cx: int, cy: int, cz: int, padding: int = 1) -> bytes:
+        """The chunk's block ids in the wire format's palette + run-length voxel encoding."""
+        from .wire import encode_voxels
+
+        return encode_voxels(self.chunk_voxels(cx, cy, cz, padding=padding), (cx, cy, cz), padding=padding)
+
     # -- columns --------------------------------------------------------------------------------
 
     def column(self, x: int, z: int) -> ColumnInfo:

@@ -229,7 +229,13 @@ _AO_LUT = _ao_tables()
 _ctz: Any = _trailing_zeros  # an LLVM cttz intrinsic; Any because numba's typing of it confuses mypy
 _CLASSES = np.ascontiguousarray(RENDER_CLASSES)
 # An int64 table is measurably faster in the mask loop than the uint8 one (no widening per voxel).
-_OPAQUE64 = (RENDER_CLASSES == 1).astype(np.int64)
+# Per block: bit 0 opaque, bit 1 translucent (as int64: measurably faster than uint8 in the mask loop).
+_CODE64 = ((RENDER_CLASSES == 1) | ((RENDER_CLASSES == 3) << 1)).astype(np.int64)
+# Per block: 1 + index among translucent blocks, else 0. One bitmask per translucent block lets whole
+# rows of hidden faces inside water be culled at once instead of face by face.
+_TRANSLUCENT_IDS = np.flatnonzero(RENDER_CLASSES == 3)
+_TGROUP = np.zeros(256, np.int64)
+_TGROUP[_TRANSLUCENT_IDS] = np.arange(1, _TRANSLUCENT_IDS.size + 1)
 
 
 @njit(cache=True)
@@ -241,27 +247,44 @@ def _popcount(v: int) -> int:  # pragma: no cover - numba
 
 
 @njit(cache=True)
-def _culled_kernel(vox, classes, opaque, lut):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+def _culled_kernel(vox, classes, code, tgroup, lut):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
     """Culled faces of a padded chunk -> quads ``uint8[n, 8]`` per pass (opaque, cutout, translucent).
 
     Bitmask algorithm: per padded (x, y) row, a 34-bit mask along z of opaque and of non-air voxels.
-    Visible faces of a row are ``solid & ~opaque(neighbour row)``; the 3x3 ring of an AO lookup is three
+    Visible faces of a row are ``solid & ~opaque(neighbour row)``, minus translucent faces whose
+    neighbour is the same block (one mask per translucent block); the 3x3 ring of an AO lookup is three
     3-bit slices of neighbouring rows (x and y faces) or nine single bits (z faces).
     """
     n = vox.shape[0]
     opq = np.empty((n, n), np.int64)
     solid = np.empty((n, n), np.int64)
+    trans = np.empty((n, n), np.int64)
+    ngroups = 0
+    for b in range(256):
+        ngroups = max(ngroups, tgroup[b])
+    group = np.zeros((max(ngroups, 1), n, n), np.int64)
+    any_trans = False
     for i in range(n):
         for j in range(n):
             o = np.int64(0)
             s = np.int64(0)
+            t = np.int64(0)
             row = vox[i, j]
             for k in range(n):
                 b = row[k]
-                o |= opaque[b] << k
+                c = code[b]
+                o |= (c & 1) << k
+                t |= (c >> 1) << k
                 s |= np.int64(b != 0) << k
             opq[i, j] = o
             solid[i, j] = s
+            trans[i, j] = t
+            if t != 0:
+                any_trans = True
+                for k in range(n):
+                    g = tgroup[row[k]]
+                    if g != 0:
+                        group[g - 1, i, j] |= np.int64(1) << k
     interior = np.int64(0x1FFFFFFFE)
     n_opq = 0
     n_other = 0
@@ -289,6 +312,24 @@ def _culled_kernel(vox, classes, opaque, lut):  # type: ignore[no-untyped-def]  
                 else:
                     nb = opq[i, j] << 1
                 cand = solid[i, j] & ~nb & interior
+                if any_trans and (cand & trans[i, j]) != 0:
+                    hidden = np.int64(0)
+                    for g in range(ngroups):
+                        mine = group[g, i, j]
+                        if f == 0:
+                            other = group[g, i + 1, j]
+                        elif f == 1:
+                            other = group[g, i - 1, j]
+                        elif f == 2:
+                            other = group[g, i, j + 1]
+                        elif f == 3:
+                            other = group[g, i, j - 1]
+                        elif f == 4:
+                            other = mine >> 1
+                        else:
+                            other = mine << 1
+                        hidden |= mine & other
+                    cand &= ~hidden
                 while cand != 0:
                     k = _ctz(cand)
                     cand &= cand - 1
@@ -306,8 +347,6 @@ def _culled_kernel(vox, classes, opaque, lut):  # type: ignore[no-untyped-def]  
                         ii, jj, kk = i, j, k + 1
                     else:
                         ii, jj, kk = i, j, k - 1
-                    if c == 3 and vox[ii, jj, kk] == b:
-                        continue  # inside a body of the same translucent block
                     if f < 2:
                         sh = k - 1
                         ring = ((opq[ii, j - 1] >> sh) & 7) | (((opq[ii, j] >> sh) & 7) << 3)
@@ -506,7 +545,7 @@ def mesh_chunk(padded: npt.NDArray[np.uint8], *, ao: int = 4, mesher: str = "cul
     """
     vox = _check_options(padded, ao, mesher)
     lut = _AO_LUT[0 if ao == 4 else 1]
-    subs = _culled_kernel(vox, _CLASSES, _OPAQUE64, lut)
+    subs = _culled_kernel(vox, _CLASSES, _CODE64, _TGROUP, lut)
     if mesher == "greedy":
         subs = tuple(_greedy_one(s, *_GREEDY_AXES) for s in subs)
     return ChunkMesh(SubMesh(subs[0]), SubMesh(subs[1]), SubMesh(subs[2]), int(ao), str(mesher))

@@ -129,7 +129,13 @@ def parse_direction(value: object, field_name: str = "dir") -> Direction | None:
         raise OptionError(field_name, msg) from None
 
 
-async def fetch_mesh(service: ChunkService, seed: int, coord: ChunkCoord, opts: MeshOptions) -> bytes:
+async def fetch_mesh(
+    service: ChunkService,
+    seed: int,
+    coord: ChunkCoord,
+    opts: MeshOptions,
+    on_retry: Callable[[], None] = lambda: None,
+) -> bytes:
     """The mesh bytes of one chunk. A full queue is not an error for a stream: back off (jittered,
     at most ``min(retry_after, 1 s)``) and retry until it fits or the caller cancels."""
     delay = _BACKOFF_FIRST
@@ -137,6 +143,7 @@ async def fetch_mesh(service: ChunkService, seed: int, coord: ChunkCoord, opts: 
         try:
             return (await service.mesh(seed, coord, opts)).data
         except Overloaded as exc:
+            on_retry()
             cap = max(_BACKOFF_FIRST, min(exc.retry_after, _BACKOFF_MAX))
             await asyncio.sleep(random.uniform(0.5, 1.0) * min(delay, cap))
             delay *= 2
@@ -157,11 +164,13 @@ class WindowedBuilder:
     window: int
     on_cancel: Callable[[], None] = lambda: None
     """Called once per build cancelled before it finished (the client left or moved away)."""
+    on_retry: Callable[[], None] = lambda: None
+    """Called each time a build met a full queue and will be retried after a back-off."""
     tasks: dict[asyncio.Task[bytes], tuple[int, ChunkCoord]] = field(default_factory=dict)
     _seq: int = 0
 
     def start(self, coord: ChunkCoord, opts: MeshOptions) -> asyncio.Task[bytes]:
-        task = asyncio.ensure_future(fetch_mesh(self.service, self.seed, coord, opts))
+        task = asyncio.ensure_future(fetch_mesh(self.service, self.seed, coord, opts, self.on_retry))
         task.add_done_callback(_consume_result)
         self.tasks[task] = (self._seq, coord)
         self._seq += 1
@@ -218,6 +227,12 @@ class StreamState:
         self.rejected = Counter(
             "worldgen_stream_rejected",
             "Streams refused because the client address had too many open",
+            ["protocol"],
+            registry=registry,
+        )
+        self.retries = Counter(
+            "worldgen_stream_overload_retries",
+            "Stream builds that met a full queue and were retried after a back-off",
             ["protocol"],
             registry=registry,
         )

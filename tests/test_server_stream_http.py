@@ -187,3 +187,19 @@ def test_concurrent_streams_per_client_are_limited(slow: RunningServer) -> None:
     r = httpx.get(slow.url + "/v1/worlds/limit-http/stream?cx=0&cy=0&cz=0&radius=0", timeout=30)
     assert r.status_code == 200
     assert len(stream_coords(r.content)) == 1
+
+
+def test_stream_rides_out_a_full_queue() -> None:
+    """A window larger than the pool's capacity: builds meet Overloaded, back off, retry; the stream
+    still delivers every chunk exactly once."""
+    with start_server(build_delay=0.02, stream_window=8, queue_limit=1) as tight:
+        assert tight.settings.workers + tight.settings.queue_limit < tight.settings.stream_window
+        r = httpx.get(
+            tight.url + "/v1/worlds/overload-http/stream",
+            params={"cx": 0, "cy": 0, "cz": 0, "radius": 2, "vradius": 1},
+            timeout=60,
+        )
+        assert r.status_code == 200
+        got = [c for c, _ in stream_coords(r.content)]
+        assert sorted(got) == sorted(plan(Region(ChunkCoord(0, 0, 0), 2, 1)))
+        assert metric(tight.url, "worldgen_stream_overload_retries_total", 'protocol="http"') > 0

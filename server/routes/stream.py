@@ -100,7 +100,13 @@ def _respond(
         state.streams.release(client)
         state.open.labels("http").dec()
 
-    builder = WindowedBuilder(chunks, seed, window, on_cancel=state.cancelled.labels("http").inc)
+    builder = WindowedBuilder(
+        chunks,
+        seed,
+        window,
+        on_cancel=state.cancelled.labels("http").inc,
+        on_retry=state.retries.labels("http").inc,
+    )
     frames = stream_frames(builder, coords, opts, encode_chunk_frame, encode_error_frame)
     return FrameStreamResponse(
         state.count_frames(frames, "http"),

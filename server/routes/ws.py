@@ -181,7 +181,11 @@ class WsSession:
         self.window = settings.ws_default_window
         self.opts = MeshOptions()
         self.builder = WindowedBuilder(
-            service, seed, settings.stream_window, on_cancel=state.cancelled.labels("ws").inc
+            service,
+            seed,
+            settings.stream_window,
+            on_cancel=state.cancelled.labels("ws").inc,
+            on_retry=state.retries.labels("ws").inc,
         )
         self.queue: deque[ChunkCoord] = deque()  # planned, not started, priority order
         self.building: dict[ChunkCoord, asyncio.Task[bytes]] = {}

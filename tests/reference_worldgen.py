@@ -99,10 +99,7 @@ def column(t: NoiseTables, x: int, z: int) -> Column:
     detail = S.DETAIL_AMPLITUDE * (1.0 + 3.0 * hills)
     h = height_of(c, e, pv) + detail * noise2_py(x * T.DETAIL_FREQ, z * T.DETAIL_FREQ, t.perm[Field.DETAIL])
     cb = {k: nearest([*v[:4], pv_of(v[4])]) for k, v in corners.items()}
-    if len(set(cb.values())) == 1:
-        biome = cb[0, 0]
-    else:
-        biome = nearest([*clim[:4], pv])
+    biome = cb[0, 0] if len(set(cb.values())) == 1 else nearest([*clim[:4], pv])
     return Column(clim, h, math.ceil(h - 0.5), amp_of(c, e, pv), biome)
 
 

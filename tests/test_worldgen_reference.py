@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import reference_worldgen as ref
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import reference_worldgen as ref
 from worldgen import Block, World
 from worldgen.climate import climate_at_lattice
 from worldgen.noise import Field, fbm2

@@ -66,7 +66,8 @@ class BiomeInfo:
 
 B = Block
 T = TreeKind
-_DEFS: list[tuple[Biome, tuple[int, int, int], tuple[float, ...], Block, Block, int, Block, bool, tuple]] = [
+_Trees = tuple[tuple[TreeKind, int], ...]
+_DEFS: list[tuple[Biome, tuple[int, int, int], tuple[float, ...], Block, Block, int, Block, bool, _Trees]] = [
     (Biome.DEEP_OCEAN, (16, 32, 110), (0.0, 0.0, -0.75, 0.0, 0.0), B.GRAVEL, B.GRAVEL, 3, B.STONE, False, ()),
     (Biome.OCEAN, (40, 70, 180), (0.2, 0.0, -0.38, 0.0, 0.0), B.SAND, B.SAND, 3, B.STONE, False, ()),
     (Biome.FROZEN_OCEAN, (130, 150, 210), (-0.8, 0.0, -0.45, 0.0, 0.0), B.GRAVEL, B.GRAVEL, 3, B.STONE, True, ()),

@@ -35,6 +35,7 @@ FRAME_KIND_MESH = "mesh"
 __all__ = [
     "ClientLimiter",
     "FrameStreamResponse",
+    "StreamAborted",
     "StreamState",
     "WindowedBuilder",
     "check_region",
@@ -253,6 +254,15 @@ class StreamState:
             yield frame
 
 
+class StreamAborted(Exception):
+    """A chunk of a stream could not be built (after the pool's own retry): the stream ends early."""
+
+    def __init__(self, coord: ChunkCoord, cause: BaseException) -> None:
+        super().__init__(f"chunk {tuple(coord)}: {cause}")
+        self.coord = coord
+        self.cause = cause
+
+
 FrameEncoder = Callable[[ChunkCoord, bytes], bytes]
 ErrorEncoder = Callable[[ChunkCoord, BaseException], bytes | None]
 
@@ -284,7 +294,7 @@ async def stream_frames(
                 else:
                     frame = encode_error(coord, exc)
                     if frame is None:
-                        raise exc
+                        raise StreamAborted(coord, exc) from exc
                     yield frame
     finally:
         builder.cancel_all()
@@ -329,5 +339,9 @@ class FrameStreamResponse(StreamingResponse):
             self._on_close()
         if streaming.done() and not streaming.cancelled():
             exc = streaming.exception()
-            if exc is not None and not isinstance(exc, OSError):
+            if isinstance(exc, StreamAborted):
+                # The headers are gone: ending without the last chunk tells the client the body is
+                # incomplete (docs/streaming.md); one log line, not a traceback.
+                log.warning("stream aborted: %s", exc)
+            elif exc is not None and not isinstance(exc, OSError):
                 raise exc

@@ -33,9 +33,7 @@ def check_nearest_first(got: list[ChunkCoord], expected: list[ChunkCoord], windo
 
 def test_get_stream_is_nearest_first_complete_and_byte_identical(server: RunningServer) -> None:
     centre = ChunkCoord(3, 0, -2)
-    r = httpx.get(
-        server.url + STREAM, params={"cx": 3, "cy": 0, "cz": -2, "radius": 3, "vradius": 1}, timeout=60
-    )
+    r = httpx.get(server.url + STREAM, params={"cx": 3, "cy": 0, "cz": -2, "radius": 3, "vradius": 1}, timeout=60)
     assert r.status_code == 200
     assert r.headers["content-type"] == "application/vnd.voxel-worldgen.frames.v1"
     frames = stream_coords(r.content)
@@ -97,9 +95,7 @@ MALFORMED = [
 
 
 @pytest.mark.parametrize(("method", "payload", "status", "field"), MALFORMED)
-def test_malformed_stream_requests(
-    server: RunningServer, method: str, payload: dict, status: int, field: str
-) -> None:
+def test_malformed_stream_requests(server: RunningServer, method: str, payload: dict, status: int, field: str) -> None:
     if method == "GET":
         r = httpx.get(server.url + STREAM, params=payload, timeout=10)
     else:
@@ -113,9 +109,7 @@ def test_malformed_stream_requests(
 def test_post_body_not_json_and_too_large(server: RunningServer) -> None:
     r = httpx.post(server.url + STREAM, content=b"{not json", timeout=10)
     assert r.status_code == 422
-    r = httpx.post(
-        server.url + STREAM, content=b" " * (server.settings.stream_max_body_bytes + 1), timeout=10
-    )
+    r = httpx.post(server.url + STREAM, content=b" " * (server.settings.stream_max_body_bytes + 1), timeout=10)
     assert r.status_code == 413
     assert "larger than" in r.json()["detail"]
 
@@ -164,9 +158,7 @@ def test_disconnect_cancels_queued_builds(slow: RunningServer) -> None:
     assert wait_until(lambda: metric(slow.url, "worldgen_streams_open", 'protocol="http"') == 0, 2)
     assert metric(slow.url, "worldgen_queue_depth") == 0
     assert wait_until(lambda: _pool_idle(slow.url), BUILD_DELAY + 0.4)
-    cancelled = (
-        metric(slow.url, "worldgen_stream_builds_cancelled_total", 'protocol="http"') - cancelled_before
-    )
+    cancelled = metric(slow.url, "worldgen_stream_builds_cancelled_total", 'protocol="http"') - cancelled_before
     assert cancelled >= 6  # at least the queued ones of the window of 8
     assert not wait_until(lambda: not _pool_idle(slow.url), 1.0), "the pool kept building for a gone client"
 
@@ -203,3 +195,25 @@ def test_stream_rides_out_a_full_queue() -> None:
         got = [c for c, _ in stream_coords(r.content)]
         assert sorted(got) == sorted(plan(Region(ChunkCoord(0, 0, 0), 2, 1)))
         assert metric(tight.url, "worldgen_stream_overload_retries_total", 'protocol="http"') > 0
+
+
+def test_a_chunk_that_cannot_be_built_ends_the_http_stream_and_is_reported_on_the_ws() -> None:
+    """Every build times out: the HTTP body ends without its last chunk (an incomplete read for the
+    client, never a hang); the WebSocket reports a chunk_error and carries on."""
+    import json
+
+    from websockets.sync.client import connect
+
+    with start_server(build_delay=0.4, job_timeout=0.1) as failing:
+        with pytest.raises(httpx.RemoteProtocolError):
+            httpx.get(
+                failing.url + "/v1/worlds/fail-http/stream",
+                params={"cx": 0, "cy": 0, "cz": 0, "radius": 1, "vradius": 0},
+                timeout=20,
+            )
+        with connect(failing.url.replace("http://", "ws://") + "/v1/worlds/fail-ws/ws", open_timeout=10) as ws:
+            ws.send(json.dumps({"type": "position", "cx": 0, "cy": 0, "cz": 0, "radius": 0, "seq": 3}))
+            messages = [json.loads(ws.recv(timeout=10)) for _ in range(3)]
+        assert [m["type"] for m in messages] == ["plan", "chunk_error", "complete"]
+        assert messages[1]["chunk"] == [0, 0, 0] and "longer than" in messages[1]["detail"]
+        assert messages[2] == {"type": "complete", "seq": 3, "sent": 0}

@@ -255,3 +255,15 @@ def test_ws_per_client_limit_and_idle_timeout(slow: RunningServer) -> None:
                 ws.recv(timeout=5)
             assert closed.value.rcvd is not None and closed.value.rcvd.code == 1001
     assert wait_until(lambda: metric(slow.url, "worldgen_streams_open", 'protocol="ws"') == 0, 2)
+
+
+def test_ws_repeated_identical_position_does_not_replan(client: Client) -> None:
+    client.ws.send(position(-30, 1, 30, 1, vradius=0, seq=1))
+    plan_msg, _ = client.until("plan", ack=True)
+    assert plan_msg["pending"] == 5
+    for seq in range(2, 12):
+        client.ws.send(position(-30, 1, 30, 1, vradius=0, seq=seq))
+    done, got = client.until("complete", ack=True)
+    assert done["seq"] == 1 and sorted(got) == sorted(plan(Region(ChunkCoord(-30, 1, 30), 1, 0)))
+    client.ws.send(json.dumps({"type": "ping"}))
+    assert client.recv() == {"type": "pong"}  # no further plan, no repeated frames

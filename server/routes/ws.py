@@ -149,9 +149,7 @@ def parse_message(text: str, settings: Settings, opts: MeshOptions, window: int)
         raise ProtocolError(Close.POLICY, exc.field, str(exc)) from None
     layout = msg.get("layout", opts.layout)
     if layout not in _LAYOUTS:
-        raise ProtocolError(
-            Close.POLICY, "layout", f"layout: must be compact or standard, got {layout!r}"[:120]
-        )
+        raise ProtocolError(Close.POLICY, "layout", f"layout: must be compact or standard, got {layout!r}"[:120])
     ao = msg.get("ao", opts.ao)
     if not _is_int(ao) or ao not in (3, 4):
         raise ProtocolError(Close.POLICY, "ao", f"ao: must be 4 or 3, got {ao!r}"[:120])
@@ -172,9 +170,7 @@ def parse_message(text: str, settings: Settings, opts: MeshOptions, window: int)
 class WsSession:
     """The state of one WebSocket: the plan, the builds, the ready frames and the ack window."""
 
-    def __init__(
-        self, ws: WebSocket, service: ChunkService, seed: int, settings: Settings, state: StreamState
-    ) -> None:
+    def __init__(self, ws: WebSocket, service: ChunkService, seed: int, settings: Settings, state: StreamState) -> None:
         self.ws = ws
         self.settings = settings
         self.state = state
@@ -196,6 +192,7 @@ class WsSession:
         self.outbox: deque[dict[str, Any]] = deque()
         self.wake = asyncio.Event()
         self.next_position: Position | None = None
+        self.current: tuple[Region, Direction | None, MeshOptions] | None = None
         self.last_replan = -math.inf
         self.seq: int | None = None
         self.planned = False
@@ -220,9 +217,7 @@ class WsSession:
                     return
                 text = message.get("text")
                 if text is None:
-                    raise ProtocolError(
-                        Close.UNSUPPORTED, None, "binary messages are not accepted; send JSON text"
-                    )
+                    raise ProtocolError(Close.UNSUPPORTED, None, "binary messages are not accepted; send JSON text")
                 self.handle(parse_message(text, self.settings, self.next_opts(), self.next_window()))
                 self.wake.set()
         finally:
@@ -240,15 +235,18 @@ class WsSession:
         elif msg["type"] == "ack":
             n = msg["n"]
             if n > self.unacked:
-                raise ProtocolError(
-                    Close.POLICY, "n", f"n: acknowledges {n} frames but {self.unacked} are unacked"
-                )
+                raise ProtocolError(Close.POLICY, "n", f"n: acknowledges {n} frames but {self.unacked} are unacked")
             self.unacked -= n
         else:
             self.outbox.append({"type": "pong"})
 
     # -- planning -----------------------------------------------------------------------------
     def apply_position(self, pos: Position) -> None:
+        if self.current is not None and (pos.region, pos.direction, pos.opts) == self.current:
+            # Clients may send their position every frame: nothing moved, so nothing to re-plan.
+            self.window = pos.window
+            return
+        self.current = (pos.region, pos.direction, pos.opts)
         if pos.opts != self.opts:
             # Another format: everything in range must be sent again, and nothing old is useful.
             self.builder.cancel_all()
@@ -386,6 +384,7 @@ async def chunk_socket(websocket: WebSocket, seed: str) -> None:
     state.open.labels("ws").inc()
     session = WsSession(websocket, app.state.chunks, seed_int, settings, state)
     receiver = asyncio.ensure_future(session.receive_loop())
+    receiver.add_done_callback(lambda t: t.cancelled() or t.exception())  # always retrieved
     try:
         await session.run(receiver)
         if receiver.cancelled():

@@ -14,6 +14,7 @@ from fastapi.middleware.cors import CORSMiddleware
 
 from .cache import ResponseCache
 from .errors import install_error_handlers
+from .fastpath import ChunkFastPath
 from .metrics import Metrics, MetricsMiddleware
 from .pool import WorkerPool
 from .routes import chunks, meta, stream, ws
@@ -78,6 +79,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(meta.router)
     app.include_router(stream.router)
     app.include_router(ws.router)
+    app.add_middleware(ChunkFastPath, service=lambda: getattr(app.state, "chunks", None), metrics=metrics)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

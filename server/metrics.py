@@ -43,6 +43,9 @@ class Metrics:
         self.pool_ready = Gauge("worldgen_pool_ready", "1 once every worker has warmed up", registry=r)
         self.cache_hits = Counter("worldgen_cache_hits", "Response cache hits", ["kind"], registry=r)
         self.cache_misses = Counter("worldgen_cache_misses", "Response cache misses", ["kind"], registry=r)
+        self.fast_hits = Counter(
+            "worldgen_fastpath_hits", "Cache hits served by the ASGI fast path (no FastAPI routing)", registry=r
+        )
         self.cache_bytes = Gauge("worldgen_cache_bytes", "Bytes held by the response cache", registry=r)
         self.bytes_served = Counter(
             "worldgen_bytes_served", "Body bytes sent, by content coding", ["encoding"], registry=r
@@ -91,7 +94,7 @@ class MetricsMiddleware:
             await self.app(scope, receive, send_wrapper)
         finally:
             route: Any = scope.get("route")
-            template = getattr(route, "path", None) or "<unmatched>"
+            template = getattr(route, "path", None) or scope.get("route_template") or "<unmatched>"
             self.metrics.request_seconds.labels(scope["method"], template, str(status[0])).observe(
                 time.perf_counter() - start
             )

@@ -192,6 +192,10 @@ class ChunkService:
         return self._pool.capacity
 
     @property
+    def cache(self) -> ResponseCache:
+        return self._cache
+
+    @property
     def workers(self) -> int:
         return self._pool.workers
 

@@ -208,3 +208,54 @@ def test_metrics(server: RunningServer, client: httpx.Client) -> None:  # noqa: 
     ):
         assert name in text, name
     assert "/v1/worlds/hello" not in text  # routes are labelled by template, never by raw path
+
+
+def _fast_hits(client: httpx.Client, server: RunningServer) -> float:  # noqa: F811
+    for line in client.get(f"{server.url}/metrics").text.splitlines():
+        if line.startswith("worldgen_fastpath_hits_total "):
+            return float(line.split()[1])
+    raise AssertionError("no fast-path metric")
+
+
+@pytest.mark.parametrize(
+    ("query", "kind", "encoding"),
+    [
+        ("", "mesh", "identity"),
+        ("?layout=standard&ao=3&mesher=greedy", "mesh", "gzip"),
+        ("?ao=4", "mesh", "zstd"),
+        ("?padding=0", "voxels", "identity"),
+        ("", "voxels", "zstd"),
+    ],
+)
+def test_fast_path_hits_equal_the_routes(
+    server: RunningServer, client: httpx.Client, query: str, kind: str, encoding: str  # noqa: F811
+) -> None:
+    url = f"{server.url}/v1/worlds/fast-{kind}-{encoding}/chunks/1/0/-1/{kind}{query}"
+    headers = {"accept-encoding": encoding}
+    before = _fast_hits(client, server)
+    with client.stream("GET", url, headers=headers) as miss:  # built, compressed: the FastAPI route
+        miss_body = b"".join(miss.iter_raw())
+    with client.stream("GET", url, headers=headers) as hit:  # from the cache: the fast path
+        hit_body = b"".join(hit.iter_raw())
+    assert _fast_hits(client, server) == before + 1
+    assert hit.status_code == miss.status_code == 200
+    assert hit_body == miss_body
+    drop = {"date"}
+    assert {k: v for k, v in hit.headers.items() if k not in drop} == {
+        k: v for k, v in miss.headers.items() if k not in drop
+    }
+    # Conditional requests agree too.
+    cond = {**headers, "if-none-match": hit.headers["etag"]}
+    fast_304 = client.get(url, headers=cond)
+    assert fast_304.status_code == 304 and fast_304.headers["etag"] == hit.headers["etag"]
+
+
+def test_unusual_requests_fall_through_to_the_routes(server: RunningServer, client: httpx.Client) -> None:  # noqa: F811
+    url = mesh_url(server, COORDS[0])
+    client.get(url, headers=IDENTITY)
+    before = _fast_hits(client, server)
+    assert client.get(url + "?unknown=1", headers=IDENTITY).status_code == 200
+    assert client.get(url + "?layout=compact&layout=compact", headers=IDENTITY).status_code == 200
+    assert client.get(url + "?ao=5", headers=IDENTITY).status_code == 422
+    assert client.get(mesh_url(server, (0, 99, 0)), headers=IDENTITY).status_code == 422
+    assert _fast_hits(client, server) == before

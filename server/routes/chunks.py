@@ -13,12 +13,16 @@ from ..errors import ErrorBody
 from ..http import body_response, not_modified
 from ..service import MeshOptions
 
-__all__ = ["MESH_MEDIA_TYPE", "VOXELS_MEDIA_TYPE", "router"]
+__all__ = ["MESH_MEDIA_TYPE", "MESH_ROUTE", "VOXELS_MEDIA_TYPE", "VOXELS_ROUTE", "router"]
 
 MESH_MEDIA_TYPE = "application/vnd.voxel-worldgen.mesh.v1"
 VOXELS_MEDIA_TYPE = "application/vnd.voxel-worldgen.voxels.v1"
 
-router = APIRouter(prefix="/v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}", tags=["chunks"])
+PREFIX = "/v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}"
+MESH_ROUTE = PREFIX + "/mesh"
+VOXELS_ROUTE = PREFIX + "/voxels"
+
+router = APIRouter(prefix=PREFIX, tags=["chunks"])
 
 
 class AoMode(IntEnum):

@@ -82,6 +82,11 @@ class Settings(BaseSettings):
     )
     ws_max_message_bytes: int = Field(default=4096, ge=256, description="Largest client WS message")
     ws_replan_interval: float = Field(default=0.05, ge=0, description="Minimum seconds between WS re-plans")
+    ws_per_message_deflate: bool = Field(
+        default=False,
+        description="Accept permessage-deflate on WebSockets (runs zlib on the event loop: ~10x fewer frames/s)",
+    )
+    ws_max_size: int = Field(default=65_536, ge=1024, description="Largest incoming WS message at protocol level")
     # <<< stream/WS limits
 
     # -- logging ------------------------------------------------------------------------------

@@ -32,14 +32,7 @@ def library_mesh(
     seed: str, coord: ChunkCoord, layout: str = "compact", ao: int = 4, mesher: str = "culled"
 ) -> bytes:
     """What the library itself returns for this chunk (the reference for byte identity)."""
-    world = _world(seed)
-    if hasattr(world, "chunk_mesh"):
-        return bytes(world.chunk_mesh(*coord, layout=layout, ao=ao, mesher=mesher))
-    # World.chunk_mesh has not landed yet: the same documented pipeline, step by step.
-    from worldgen import meshing, wire
-
-    padded = world.chunk_voxels(*coord, padding=1)
-    return bytes(wire.encode_mesh(meshing.mesh_chunk(padded, ao=ao, mesher=mesher), coord, layout=layout))
+    return _world(seed).chunk_mesh(*coord, layout=layout, ao=ao, mesher=mesher)
 
 
 def stream_coords(body: bytes) -> list[tuple[ChunkCoord, bytes]]:

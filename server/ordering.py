@@ -105,9 +105,11 @@ def normalise_direction(direction: Sequence[float] | None) -> Direction | None:
     values = [float(v) for v in direction]
     if not all(math.isfinite(v) for v in values):
         raise ValueError("components must be finite numbers")
-    norm = math.sqrt(sum(v * v for v in values))
-    if norm < 1e-9:
+    scale = max(abs(v) for v in values)
+    if scale < 1e-9:
         raise ValueError("must not be the zero vector")
+    values = [v / scale for v in values]  # so that squaring neither overflows nor underflows
+    norm = math.sqrt(sum(v * v for v in values))
     x, y, z = (round(v / norm, 3) + 0.0 for v in values)  # + 0.0 turns -0.0 into 0.0
     return (x, y, z)
 

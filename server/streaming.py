@@ -125,6 +125,8 @@ def parse_direction(value: object, field_name: str = "dir") -> Direction | None:
                 raise ValueError("components must be numbers")
             nums.append(float(p))
         return normalise_direction(nums)
+    except OverflowError:
+        raise OptionError(field_name, "components must be finite numbers") from None
     except ValueError as exc:
         msg = str(exc) if "could not convert" not in str(exc) else "components must be numbers"
         raise OptionError(field_name, msg) from None

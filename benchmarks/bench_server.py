@@ -76,7 +76,10 @@ async def raw_pool_rate(workers: int, n: int) -> dict[str, float]:
     pool = WorkerPool(workers, queue_limit=n + 1, job_timeout=120.0)
     await pool.start()
     try:
+        deadline = time.monotonic() + 180
         while not pool.ready:
+            if time.monotonic() > deadline:
+                raise RuntimeError("the pool workers did not warm up (see their initializer errors)")
             await asyncio.sleep(0.05)
         t0 = time.perf_counter()
         results = await asyncio.gather(
@@ -131,7 +134,7 @@ def wrk(
     headers: tuple[str, ...] = (),
 ) -> dict[str, float]:
     assert WRK is not None
-    cmd = [WRK, "-t1", f"-c{connections}", f"-d{duration}s", "--latency"]
+    cmd = [WRK, "-t1", f"-c{connections}", f"-d{max(1, round(duration))}s", "--latency"]
     for h in headers:
         cmd += ["-H", h]
     if script:

@@ -47,6 +47,8 @@ def uvicorn_config(settings: Settings) -> uvicorn.Config:
         loop="uvloop",
         http="httptools",
         ws="auto",
+        ws_max_size=settings.ws_max_size,
+        ws_per_message_deflate=settings.ws_per_message_deflate,
         lifespan="on",
         log_config=log_config(settings.log_level, settings.json_logs),
         log_level=settings.log_level,

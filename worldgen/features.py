@@ -24,7 +24,15 @@ from .blocks import Block
 from .hashing import hash3
 from .terrain import FEATURE_MARGIN, SEA_LEVEL
 
-__all__ = ["ORE_CELL", "TREE_CELL", "TREE_MAX_HEIGHT", "place_ores", "place_trees", "tree_anchor"]
+__all__ = [
+    "ORE_CELL",
+    "TREE_CELL",
+    "TREE_MAX_HEIGHT",
+    "mark_tree_anchors",
+    "place_ores",
+    "place_trees",
+    "tree_anchor",
+]
 
 ORE_CELL = 8
 ORE_REACH = 1
@@ -122,7 +130,7 @@ def _put(out: npt.NDArray[np.uint8], lx: int, ly: int, lz: int, block: np.uint8,
 
 @njit(cache=True)
 def _is_leaves(b: np.uint8) -> bool:
-    return (
+    return bool(
         b == Block.OAK_LEAVES
         or b == Block.SPRUCE_LEAVES
         or b == Block.BIRCH_LEAVES
@@ -248,3 +256,21 @@ def place_trees(
                     trees += 1
                 stamp_tree(out, kind, ax - ox, base, az - oz, variant, logs)
     return trees
+
+
+@njit(cache=True)
+def mark_tree_anchors(
+    seed: np.uint64, ox: int, oz: int, nx: int, nz: int, gx0: int, gz0: int, need: npt.NDArray[np.uint8]
+) -> int:
+    """Set ``need[ax - gx0, az - gz0] = 2`` at every tree candidate column that :func:`place_trees`
+    looks at for an ``nx x nz`` array at world (ox, oz): the only margin columns it reads. Returns
+    the number of candidates."""
+    r = FEATURE_MARGIN
+    count = 0
+    for ci in range(_fdiv(ox - r, TREE_CELL), _fdiv(ox + nx - 1 + r, TREE_CELL) + 1):
+        for ck in range(_fdiv(oz - r, TREE_CELL), _fdiv(oz + nz - 1 + r, TREE_CELL) + 1):
+            ax, az, _chance, _variant = tree_anchor(seed, ci, ck)
+            if ox - r <= ax <= ox + nx - 1 + r and oz - r <= az <= oz + nz - 1 + r:
+                need[ax - gx0, az - gz0] = 2
+                count += 1
+    return count

@@ -36,12 +36,28 @@ from .blocks import Block
 from .climate import CLIMATE_STEP, N_CLIMATE, climate_at_lattice, peaks_valleys
 from .hashing import hash3
 from .noise import Field, noise2, noise3
-from .shape import DETAIL_AMPLITUDE, hilliness, overhang_amplitude, surface_height
+from .shape import (
+    _BASE_C,
+    _BASE_H,
+    _HILLS_E,
+    _HILLS_V,
+    _MOUNT_E,
+    _MOUNT_V,
+    DETAIL_AMPLITUDE,
+    MOUNTAIN_HEIGHT,
+    OVERHANG_STRENGTH,
+    _inland,
+    _spline,
+    hilliness,
+    overhang_amplitude,
+    surface_height,
+)
 
 __all__ = [
     "CAVE_FLOOR",
     "FEATURE_MARGIN",
     "SEA_LEVEL",
+    "chunk_columns",
     "column_grid",
     "fill_terrain",
 ]
@@ -141,33 +157,116 @@ def column_grid(
 
 
 @njit(cache=True)
-def _surface_block(
-    seed: np.uint64, wx: int, wy: int, wz: int, ground: int, b: int, temperature: float
-) -> np.uint8:
-    """Block of a solid voxel in a column without overhangs, by depth below the top solid voxel."""
-    depth = ground - 1 - wy
-    if ground <= SEA_LEVEL:  # sea floor
-        if depth < 3:
-            if ground > -14 and hash3(seed, wx >> 2, 0x636C6179, wz >> 2) % np.uint64(11) == 0:
-                return np.uint8(Block.CLAY)
-            if _OCEAN_FLOOR[b]:
-                return BIOME_TOP[b]
-            if b == _SWAMP:
-                return np.uint8(Block.MUD)
-            return np.uint8(Block.SAND)
-        if depth < 6:
-            return BIOME_FILLER[b] if _OCEAN_FLOOR[b] else np.uint8(Block.SAND)
-        return np.uint8(Block.STONE)
-    if depth == 0:
-        if BIOME_TOP[b] == Block.GRASS and wy > SNOW_LINE - 40.0 * temperature:
-            return np.uint8(Block.SNOW)
-        return BIOME_TOP[b]
-    fd = BIOME_FILLER_DEPTH[b]
-    if depth <= fd:
-        return BIOME_FILLER[b]
-    if depth <= fd + 3 and BIOME_SUBSOIL[b] != Block.STONE:
-        return BIOME_SUBSOIL[b]
-    return np.uint8(Block.STONE)
+def chunk_columns(
+    perm: npt.NDArray[np.int64],
+    x0: int,
+    z0: int,
+    need: npt.NDArray[np.uint8],
+    height: npt.NDArray[np.float64],
+    ground: npt.NDArray[np.int64],
+    amp: npt.NDArray[np.float64],
+    biome: npt.NDArray[np.uint8],
+    temperature: npt.NDArray[np.float64],
+) -> int:
+    """:func:`column_grid` restricted to the columns a padded chunk reads, bit for bit the same values.
+
+    ``need[x, z]`` (``n x n``, world column ``(x0 + x, z0 + z)``) is 0 for a column nobody reads, 1 for
+    ``height``, ``ground`` and ``amp`` only (the neighbours that bound sea caves), 2 for those plus
+    ``biome`` and ``temperature`` (the chunk's own columns and tree anchors). Other entries are left
+    untouched. Returns the number of columns computed.
+
+    The arithmetic is exactly :func:`column_grid`'s: the bilinear climate is the same two lerps in x
+    then one in z (the x lerps are shared by every column of a lattice row), and the height, overhang
+    and detail expressions are those of :mod:`worldgen.shape` with the shared splines evaluated once.
+    """
+    n = need.shape[0]
+    step = CLIMATE_STEP
+    lx0 = _floor_to(x0, step)
+    lz0 = _floor_to(z0, step)
+    nlx = (_floor_to(x0 + n - 1, step) - lx0) // step + 2
+    nlz = (_floor_to(z0 + n - 1, step) - lz0) // step + 2
+    lat = np.empty((nlx, nlz, N_CLIMATE))
+    lbio = np.empty((nlx, nlz), dtype=np.int64)
+    p = np.empty(N_CLIMATE)
+    for i in range(nlx):
+        for j in range(nlz):
+            climate_at_lattice(perm, float(lx0 + step * i), float(lz0 + step * j), lat[i, j])
+            for k in range(N_CLIMATE):
+                p[k] = lat[i, j, k]
+            p[4] = peaks_valleys(p[4])
+            lbio[i, j] = nearest_biome(BIOME_POINTS, AXIS_WEIGHTS, p)
+    inv = 1.0 / step
+    jz = np.empty(n, dtype=np.int64)
+    fzs = np.empty(n)
+    for z in range(n):
+        wz = z0 + z
+        j = (wz - lz0) // step
+        jz[z] = j
+        fzs[z] = ((wz - lz0) - j * step) * inv
+    row = np.empty((nlz, N_CLIMATE))  # lattice lerped in x at the current column x
+    computed = 0
+    for x in range(n):
+        wx = x0 + x
+        i = (wx - lx0) // step
+        fx = ((wx - lx0) - i * step) * inv
+        any_need = False
+        for z in range(n):
+            if need[x, z] != 0:
+                any_need = True
+                break
+        if not any_need:
+            continue
+        for j in range(nlz):
+            for k in range(N_CLIMATE):
+                row[j, k] = lat[i, j, k] + fx * (lat[i + 1, j, k] - lat[i, j, k])
+        for z in range(n):
+            nd = need[x, z]
+            if nd == 0:
+                continue
+            computed += 1
+            wz = z0 + z
+            j = jz[z]
+            fz = fzs[z]
+            a = row[j, 2]
+            c = a + fz * (row[j + 1, 2] - a)
+            a = row[j, 3]
+            e = a + fz * (row[j + 1, 3] - a)
+            a = row[j, 4]
+            w = a + fz * (row[j + 1, 4] - a)
+            pv = peaks_valleys(w)
+            hill = _spline(_HILLS_E, _HILLS_V, e)  # hilliness(e)
+            m = _spline(_MOUNT_E, _MOUNT_V, e)
+            inland = _inland(c)
+            # surface_height(c, e, pv), term by term
+            r = 0.5 * (pv + 1.0)
+            relief = hill * (4.0 + 16.0 * r) + m * r * r * MOUNTAIN_HEIGHT
+            sh = _spline(_BASE_C, _BASE_H, c) + inland * relief
+            detail = DETAIL_AMPLITUDE * (1.0 + 3.0 * hill)
+            h = sh + detail * noise2(perm, Field.DETAIL, wx * DETAIL_FREQ, wz * DETAIL_FREQ)
+            height[x, z] = h
+            ground[x, z] = int(np.ceil(h - 0.5))
+            # overhang_amplitude(c, e, pv)
+            if m <= 0.0 or pv <= -1.0:
+                amp[x, z] = 0.0
+            else:
+                amp[x, z] = inland * m * 0.5 * (pv + 1.0) * OVERHANG_STRENGTH
+            if nd < 2:
+                continue
+            a = row[j, 0]
+            t = a + fz * (row[j + 1, 0] - a)
+            temperature[x, z] = t
+            b0 = lbio[i, j]
+            if b0 == lbio[i + 1, j] and b0 == lbio[i, j + 1] and b0 == lbio[i + 1, j + 1]:
+                biome[x, z] = b0
+            else:
+                a = row[j, 1]
+                p[0] = t
+                p[1] = a + fz * (row[j + 1, 1] - a)
+                p[2] = c
+                p[3] = e
+                p[4] = pv
+                biome[x, z] = nearest_biome(BIOME_POINTS, AXIS_WEIGHTS, p)
+    return computed
 
 
 @njit(cache=True)
@@ -189,14 +288,16 @@ def fill_terrain(
     ground: npt.NDArray[np.int64],
     amp: npt.NDArray[np.float64],
     biome: npt.NDArray[np.uint8],
-    climate: npt.NDArray[np.float64],
+    temperature: npt.NDArray[np.float64],
     margin: int,
     out: npt.NDArray[np.uint8],
 ) -> int:
     """Fill ``out`` (n^3, index [x, y, z], world origin (ox, oy, oz)) with terrain, water and caves.
 
-    Column fields are those of :func:`column_grid` on a footprint that starts ``margin`` columns before
-    ``ox`` / ``oz``. Returns the number of 3D lattice points evaluated (for benchmarks and tests).
+    Column fields are those of :func:`column_grid` (``temperature`` is its climate 0) on a footprint
+    that starts ``margin`` columns before ``ox`` / ``oz``; only the ``n x n`` columns of ``out`` and
+    their four side neighbours (``height``, ``amp``) are read. Every voxel of ``out`` is written.
+    Returns the number of 3D lattice points evaluated (for benchmarks and tests).
     """
     n = out.shape[0]
     ny = out.shape[1]
@@ -219,15 +320,25 @@ def fill_terrain(
     nly = (_floor_to(oy + ny, LATTICE_Y) - ly0) // LATTICE_Y + 2
     ex = nlx - 1 if (ox + n - 1) % LATTICE_XZ == 0 else nlx
     ez = nlz - 1 if (oz + n - 1) % LATTICE_XZ == 0 else nlz
-    # lattice fields: 0 cheese, 1 spaghetti a, 2 spaghetti b, 3 overhang
+    # lattice fields: 0 cheese, 1 spaghetti a, 2 spaghetti b, 3 overhang; index [field, x, y, z]
     lat = np.zeros((4, nlx, nly, nlz))
     evaluated = 0
+    cy0 = nly  # lattice rows [cy0, cy1) have cave noise, [oy0, oy1) overhang noise
+    cy1 = 0
+    oy0 = nly
+    oy1 = 0
     for iy in range(nly):
         ly = ly0 + LATTICE_Y * iy
         need_cave = ly - LATTICE_Y < hmax - CRUST_LAND and ly + LATTICE_Y > CAVE_FLOOR
         need_over = amax > 0.0 and ly + LATTICE_Y > hmin - amax - 1.0 and ly - LATTICE_Y < hmax + amax + 1.0
         if not (need_cave or need_over):
             continue
+        if need_cave:
+            cy0 = min(cy0, iy)
+            cy1 = iy + 1
+        if need_over:
+            oy0 = min(oy0, iy)
+            oy1 = iy + 1
         fy = float(ly)
         for ix in range(ex):
             fx = float(lx0 + LATTICE_XZ * ix)
@@ -248,43 +359,103 @@ def fill_terrain(
                     )
                 evaluated += 1
 
-    col = np.empty((4, nly))
+    # Fractions of a voxel between lattice lines: ((w - l0) - i * L) * (1 / L), always one of these.
+    fz_of = np.empty(n)
+    jz_of = np.empty(n, dtype=np.int64)
+    for z in range(n):
+        wz = oz + z
+        j = (wz - lz0) // LATTICE_XZ
+        jz_of[z] = j
+        fz_of[z] = ((wz - lz0) - j * LATTICE_XZ) * (1.0 / LATTICE_XZ)
+    fy_of = np.empty(LATTICE_Y)
+    for d in range(LATTICE_Y):
+        fy_of[d] = d * (1.0 / LATTICE_Y)
+
+    # row[k, iy, j]: the lattice lerped in x at the current column x (shared by all its z)
+    row = np.zeros((4, nly, nlz))
+    col = np.zeros((4, nly))
     solid = np.empty(ny + 1, dtype=np.bool_)
     eps = 1e-9  # margin for the segment tests below, far above float rounding of the lerp
+    wlim = SPAGHETTI_WIDTH + eps
+    seg_top = oy + ny
     for x in range(n):
         wx = ox + x
         i = (wx - lx0) // LATTICE_XZ
         fx = ((wx - lx0) - i * LATTICE_XZ) * (1.0 / LATTICE_XZ)
+        for k in range(3):
+            for iy in range(cy0, cy1):
+                for j in range(nlz):
+                    row[k, iy, j] = lat[k, i, iy, j] + fx * (lat[k, i + 1, iy, j] - lat[k, i, iy, j])
+        for iy in range(oy0, oy1):
+            for j in range(nlz):
+                row[3, iy, j] = lat[3, i, iy, j] + fx * (lat[3, i + 1, iy, j] - lat[3, i, iy, j])
         for z in range(n):
             wz = oz + z
-            j = (wz - lz0) // LATTICE_XZ
-            fz = ((wz - lz0) - j * LATTICE_XZ) * (1.0 / LATTICE_XZ)
+            j = jz_of[z]
+            fz = fz_of[z]
             h = height[x + margin, z + margin]
             a = amp[x + margin, z + margin]
             g = ground[x + margin, z + margin]
             b = int(biome[x + margin, z + margin])
-            t = climate[x + margin, z + margin, 0]
+            t = temperature[x + margin, z + margin]
             crust = CRUST_LAND if g > SEA_LEVEL + 2 else CRUST_SEA
-            caves = oy < h - crust and oy + ny > CAVE_FLOOR
-            # Below sea level a cave must also stay under the lowest possible surface of the four
-            # neighbouring columns, so no cave voxel ever touches sea water sideways.
-            low = h - a
-            for dx, dz in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-                q = height[x + margin + dx, z + margin + dz] - amp[x + margin + dx, z + margin + dz]
-                low = min(low, q)
-            sea_cave_top = low - crust
-            for k in range(4):
-                if (k < 3 and not caves) or (k == 3 and a == 0.0):
-                    continue
-                for iy in range(nly):
-                    v0 = lat[k, i, iy, j] + fx * (lat[k, i + 1, iy, j] - lat[k, i, iy, j])
-                    v1 = lat[k, i, iy, j + 1] + fx * (lat[k, i + 1, iy, j + 1] - lat[k, i, iy, j + 1])
-                    col[k, iy] = v0 + fz * (v1 - v0)
-            for y in range(ny + 1):
-                wy = oy + y
-                if a == 0.0:
-                    solid[y] = wy < g
-                else:
+            cave_lim = h - crust
+            frozen = BIOME_FROZEN[b]
+            if a == 0.0:
+                # Plain column: solid below ground, by depth; then water (ice on top) or air.
+                top = min(max(g - oy, 0), ny)  # voxels [0, top) are solid
+                deep = min(max(g - 16 - oy, 0), top)  # g - wy > 16: below any surface layer
+                for y in range(deep):
+                    out[x, y, z] = Block.STONE
+                if deep < top:
+                    fd = BIOME_FILLER_DEPTH[b]
+                    if g <= SEA_LEVEL:  # sea floor
+                        clay = g > -14 and hash3(seed, wx >> 2, 0x636C6179, wz >> 2) % np.uint64(11) == 0
+                        if clay:
+                            floor_top = np.uint8(Block.CLAY)
+                        elif _OCEAN_FLOOR[b]:
+                            floor_top = BIOME_TOP[b]
+                        elif b == _SWAMP:
+                            floor_top = np.uint8(Block.MUD)
+                        else:
+                            floor_top = np.uint8(Block.SAND)
+                        floor_fill = BIOME_FILLER[b] if _OCEAN_FLOOR[b] else np.uint8(Block.SAND)
+                        for y in range(deep, top):
+                            depth = g - 1 - (oy + y)
+                            if depth < 3:
+                                out[x, y, z] = floor_top
+                            elif depth < 6:
+                                out[x, y, z] = floor_fill
+                            else:
+                                out[x, y, z] = Block.STONE
+                    else:
+                        for y in range(deep, top):
+                            wy = oy + y
+                            depth = g - 1 - wy
+                            if depth == 0:
+                                if BIOME_TOP[b] == Block.GRASS and wy > SNOW_LINE - 40.0 * t:
+                                    out[x, y, z] = Block.SNOW
+                                else:
+                                    out[x, y, z] = BIOME_TOP[b]
+                            elif depth <= fd:
+                                out[x, y, z] = BIOME_FILLER[b]
+                            elif depth <= fd + 3 and BIOME_SUBSOIL[b] != Block.STONE:
+                                out[x, y, z] = BIOME_SUBSOIL[b]
+                            else:
+                                out[x, y, z] = Block.STONE
+                wet = min(max(SEA_LEVEL - oy, top), ny)  # voxels [top, wet) are water
+                for y in range(top, wet):
+                    out[x, y, z] = Block.WATER
+                if frozen and top <= SEA_LEVEL - 1 - oy < wet:
+                    out[x, SEA_LEVEL - 1 - oy, z] = Block.ICE
+                for y in range(wet, ny):
+                    out[x, y, z] = Block.AIR
+            else:
+                for iy in range(oy0, oy1):
+                    v0 = row[3, iy, j]
+                    col[3, iy] = v0 + fz * (row[3, iy, j + 1] - v0)
+                for y in range(ny + 1):
+                    wy = oy + y
                     base = h - (wy + 0.5)
                     if base > a:
                         solid[y] = True
@@ -292,59 +463,82 @@ def fill_terrain(
                         solid[y] = False
                     else:
                         solid[y] = base + a * _lerp_col(col, 3, ly0, wy) > 0.0
-            frozen = BIOME_FROZEN[b]
-            for y in range(ny):
-                wy = oy + y
-                if not solid[y]:
-                    if wy < SEA_LEVEL:
-                        out[x, y, z] = Block.ICE if (frozen and wy == SEA_LEVEL - 1) else Block.WATER
-                    else:
-                        out[x, y, z] = Block.AIR
-                elif a == 0.0:
-                    if g - wy > 16:  # deeper than any surface layer
-                        out[x, y, z] = Block.STONE
-                    else:
-                        out[x, y, z] = _surface_block(seed, wx, wy, wz, g, b, t)
-                elif not solid[y + 1]:  # exposed mountain surface
-                    if wy > SNOW_LINE - 40.0 * t:
-                        out[x, y, z] = Block.SNOW
-                    elif wy < GRASS_LINE:
-                        out[x, y, z] = BIOME_TOP[b]
+                for y in range(ny):
+                    wy = oy + y
+                    if not solid[y]:
+                        if wy < SEA_LEVEL:
+                            out[x, y, z] = Block.ICE if (frozen and wy == SEA_LEVEL - 1) else Block.WATER
+                        else:
+                            out[x, y, z] = Block.AIR
+                    elif not solid[y + 1]:  # exposed mountain surface
+                        if wy > SNOW_LINE - 40.0 * t:
+                            out[x, y, z] = Block.SNOW
+                        elif wy < GRASS_LINE:
+                            out[x, y, z] = BIOME_TOP[b]
+                        else:
+                            out[x, y, z] = Block.STONE
                     else:
                         out[x, y, z] = Block.STONE
-                else:
-                    out[x, y, z] = Block.STONE
-            if not caves:
+            if not (oy < cave_lim and oy + ny > CAVE_FLOOR):
                 continue
             # Caves: a voxel is carved when cheese > threshold or both spaghetti fields are near 0.
             # Values are linear in y between lattice rows, so a whole segment is skipped when its end
-            # values rule both out; voxels that remain are tested exactly as one by one.
+            # values rule both out; voxels that remain are tested exactly as one by one. Segments
+            # with no voxel in (CAVE_FLOOR, h - crust) are never looked at, nor are their rows.
+            s0 = nly
+            s1 = 0
             for iy in range(nly - 1):
                 ya = max(ly0 + LATTICE_Y * iy, oy)
-                yb = min(ly0 + LATTICE_Y * (iy + 1), oy + ny)
-                if ya >= yb:
-                    continue
-                cheese = max(col[0, iy], col[0, iy + 1]) > CHEESE_THRESHOLD - eps
+                yb = min(ly0 + LATTICE_Y * (iy + 1), seg_top)
+                if ya < yb and ya < cave_lim and yb - 1 > CAVE_FLOOR:
+                    s0 = min(s0, iy)
+                    s1 = iy + 1
+            if s0 >= s1:
+                continue
+            for k in range(3):
+                for iy in range(s0, s1 + 1):
+                    v0 = row[k, iy, j]
+                    col[k, iy] = v0 + fz * (row[k, iy, j + 1] - v0)
+            # Below sea level a cave must also stay under the lowest possible surface of the four
+            # neighbouring columns, so no cave voxel ever touches sea water sideways.
+            low = h - a
+            for dx, dz in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                q = height[x + margin + dx, z + margin + dz] - amp[x + margin + dx, z + margin + dz]
+                low = min(low, q)
+            sea_cave_top = low - crust
+            for iy in range(s0, s1):
+                ly = ly0 + LATTICE_Y * iy
+                ya = max(ly, oy)
+                yb = min(ly + LATTICE_Y, seg_top)
+                c0 = col[0, iy]
+                c1 = col[0, iy + 1]
+                cheese = max(c0, c1) > CHEESE_THRESHOLD - eps
                 sa0 = col[1, iy]
                 sa1 = col[1, iy + 1]
                 sb0 = col[2, iy]
                 sb1 = col[2, iy + 1]
-                wlim = SPAGHETTI_WIDTH + eps
                 spag = not ((sa0 > wlim and sa1 > wlim) or (sa0 < -wlim and sa1 < -wlim)) and not (
                     (sb0 > wlim and sb1 > wlim) or (sb0 < -wlim and sb1 < -wlim)
                 )
                 if not (cheese or spag):
                     continue
+                dc = c1 - c0
+                da = sa1 - sa0
+                db = sb1 - sb0
                 for wy in range(ya, yb):
                     y = wy - oy
-                    if not solid[y] or not (wy < h - crust and wy > CAVE_FLOOR):
+                    if not (wy < cave_lim and wy > CAVE_FLOOR):
+                        continue
+                    if a == 0.0:
+                        if not wy < g:
+                            continue
+                    elif not solid[y]:
                         continue
                     if wy < SEA_LEVEL and not wy < sea_cave_top:
                         continue
-                    if (cheese and _lerp_col(col, 0, ly0, wy) > CHEESE_THRESHOLD) or (
-                        spag
-                        and abs(_lerp_col(col, 1, ly0, wy)) < SPAGHETTI_WIDTH
-                        and abs(_lerp_col(col, 2, ly0, wy)) < SPAGHETTI_WIDTH
+                    fy = fy_of[wy - ly]
+                    if (cheese and c0 + fy * dc > CHEESE_THRESHOLD) or (
+                        spag and abs(sa0 + fy * da) < SPAGHETTI_WIDTH and abs(sb0 + fy * db) < SPAGHETTI_WIDTH
                     ):
                         out[x, y, z] = Block.AIR
     return evaluated

@@ -11,18 +11,19 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from .biomes import BIOMES
 from .blocks import Block
 from .climate import CLIMATE_NAMES, N_CLIMATE
 from .coords import CHUNK_SIZE, PADDED_SIZE, ChunkCoord, check_chunk_coord, check_column
 from .errors import OptionError
-from .features import TREE_MAX_HEIGHT, place_ores, place_trees
+from .features import TREE_MAX_HEIGHT, mark_tree_anchors, place_ores, place_trees
 from .hashing import seed_u64
 from .noise import NoiseTables, make_tables
 from .seeds import seed_to_int
 from .shape import MAX_OVERHANG, MAX_SURFACE_HEIGHT, MIN_SURFACE_HEIGHT
-from .terrain import CAVE_FLOOR, CRUST_SEA, FEATURE_MARGIN, column_grid, fill_terrain
+from .terrain import CAVE_FLOOR, CRUST_SEA, FEATURE_MARGIN, chunk_columns, column_grid, fill_terrain
 
 __all__ = ["ColumnInfo", "World"]
 
@@ -76,6 +77,45 @@ def _columns(tables: NoiseTables, x0: int, z0: int, nx: int, nz: int) -> _Column
     return cols
 
 
+@njit(cache=True)
+def _fill_terrain_chunk(
+    perm: npt.NDArray[np.int64],
+    grad3: npt.NDArray[np.int64],
+    seed: np.uint64,
+    ox: int,
+    oy: int,
+    oz: int,
+    out: Voxels,
+) -> None:
+    """Terrain, ores and trees of the cube ``out`` (world origin (ox, oy, oz)); every voxel is written.
+
+    Column fields are computed only where they are read: the cube's own columns, their four side
+    neighbours (sea-cave bound) and the tree candidates within ``FEATURE_MARGIN`` (see
+    :func:`worldgen.terrain.chunk_columns`); their values are exactly those of ``column_grid``.
+    """
+    m = FEATURE_MARGIN
+    n = out.shape[0]
+    nn = n + 2 * m
+    need = np.zeros((nn, nn), dtype=np.uint8)
+    for x in range(m, m + n):
+        need[x, m - 1] = 1
+        need[x, m + n] = 1
+        need[m - 1, x] = 1
+        need[m + n, x] = 1
+        for z in range(m, m + n):
+            need[x, z] = 2
+    mark_tree_anchors(seed, ox, oz, n, out.shape[2], ox - m, oz - m, need)
+    height = np.empty((nn, nn))
+    ground = np.empty((nn, nn), dtype=np.int64)
+    amp = np.empty((nn, nn))
+    biome = np.empty((nn, nn), dtype=np.uint8)
+    temperature = np.empty((nn, nn))
+    chunk_columns(perm, ox - m, oz - m, need, height, ground, amp, biome, temperature)
+    fill_terrain(perm, grad3, seed, ox, oy, oz, height, ground, amp, biome, temperature, m, out)
+    place_ores(seed, ox, oy, oz, out)
+    place_trees(seed, ox, oy, oz, ox - m, oz - m, ground, amp, biome, out)
+
+
 class World:
     """A procedural world named by its seed (a signed 64-bit integer, or a text: see ``seed_to_int``)."""
 
@@ -105,23 +145,15 @@ class World:
 
     def _fill_padded(self, coord: ChunkCoord) -> Voxels:
         ox, oy, oz = (c - 1 for c in coord.origin)
-        out = np.zeros((PADDED_SIZE,) * 3, dtype=np.uint8)
         if oy > SKY_LIMIT:
-            return out
+            return np.zeros((PADDED_SIZE,) * 3, dtype=np.uint8)
+        out = np.empty((PADDED_SIZE,) * 3, dtype=np.uint8)
         if oy + PADDED_SIZE - 1 < DEEP_LIMIT:
             out[...] = Block.STONE
             place_ores(self._seed_u, ox, oy, oz, out)
             return out
-        m = FEATURE_MARGIN
-        n = PADDED_SIZE + 2 * m
-        cols = _columns(self._tables, ox - m, oz - m, n, n)
         t = self._tables
-        fill_terrain(
-            t.perm, t.grad3, self._seed_u, ox, oy, oz,
-            cols.height, cols.ground, cols.amp, cols.biome, cols.climate, m, out,
-        )
-        place_ores(self._seed_u, ox, oy, oz, out)
-        place_trees(self._seed_u, ox, oy, oz, ox - m, oz - m, cols.ground, cols.amp, cols.biome, out)
+        _fill_terrain_chunk(t.perm, t.grad3, self._seed_u, ox, oy, oz, out)
         return out
 
     # -- meshes and encodings -----------------------------------------------------------------

@@ -87,6 +87,9 @@ class Settings(BaseSettings):
         description="Accept permessage-deflate on WebSockets (runs zlib on the event loop: ~10x fewer frames/s)",
     )
     ws_max_size: int = Field(default=65_536, ge=1024, description="Largest incoming WS message at protocol level")
+    stream_send_timeout: float = Field(
+        default=30.0, gt=0, description="Seconds a stream or WS write may block before the client is dropped"
+    )
     # <<< stream/WS limits
 
     # -- logging ------------------------------------------------------------------------------

@@ -20,7 +20,7 @@ from typing import Any
 
 from prometheus_client import Counter, Gauge
 from starlette.responses import StreamingResponse
-from starlette.types import Receive, Scope, Send
+from starlette.types import Message, Receive, Scope, Send
 
 from worldgen.coords import ChunkCoord
 from worldgen.errors import OptionError
@@ -35,6 +35,7 @@ FRAME_KIND_MESH = "mesh"
 __all__ = [
     "ClientLimiter",
     "FrameStreamResponse",
+    "SlowClient",
     "StreamAborted",
     "StreamState",
     "WindowedBuilder",
@@ -88,9 +89,7 @@ def region_size(radius: int, vradius: int) -> int:
     return disc * (2 * vradius + 1)
 
 
-def check_region(
-    radius: int, vradius: int | None, *, max_radius: int, default_vradius: int, max_chunks: int
-) -> int:
+def check_region(radius: int, vradius: int | None, *, max_radius: int, default_vradius: int, max_chunks: int) -> int:
     """Validate a radius pair; return the vertical radius to use. Raises ``OptionError`` naming the field."""
     if not 0 <= radius <= max_radius:
         raise OptionError("radius", f"must be between 0 and {max_radius}, got {radius}")
@@ -218,9 +217,7 @@ class StreamState:
     def __init__(self, settings: Settings, registry: Any) -> None:
         self.streams = ClientLimiter(settings.max_streams_per_client)
         self.websockets = ClientLimiter(settings.max_ws_per_client)
-        self.frames = Counter(
-            "worldgen_stream_frames", "Chunk frames sent by streams", ["protocol"], registry=registry
-        )
+        self.frames = Counter("worldgen_stream_frames", "Chunk frames sent by streams", ["protocol"], registry=registry)
         self.cancelled = Counter(
             "worldgen_stream_builds_cancelled",
             "Chunk builds a stream cancelled before they finished (client gone or moved away)",
@@ -263,6 +260,10 @@ class StreamAborted(Exception):
         super().__init__(f"chunk {tuple(coord)}: {cause}")
         self.coord = coord
         self.cause = cause
+
+
+class SlowClient(Exception):
+    """The client did not read what was sent within the send timeout."""
 
 
 FrameEncoder = Callable[[ChunkCoord, bytes], bytes]
@@ -313,10 +314,12 @@ class FrameStreamResponse(StreamingResponse):
         *,
         on_close: Callable[[], None],
         media_type: str,
+        send_timeout: float,
         headers: dict[str, str] | None = None,
     ) -> None:
         super().__init__(content, media_type=media_type, headers=headers)
         self._on_close = on_close
+        self._send_timeout = send_timeout
 
     async def _wait_disconnect(self, receive: Receive) -> None:
         while True:
@@ -325,7 +328,15 @@ class FrameStreamResponse(StreamingResponse):
                 return
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        streaming = asyncio.ensure_future(self.stream_response(send))
+        async def timed_send(message: Message) -> None:
+            # A client that stops reading blocks the send once the socket buffers are full; past
+            # the timeout it loses the stream (a slowloris reader cannot hold a slot for ever).
+            try:
+                await asyncio.wait_for(send(message), self._send_timeout)
+            except TimeoutError:
+                raise SlowClient(f"a write blocked for {self._send_timeout:g} s") from None
+
+        streaming = asyncio.ensure_future(self.stream_response(timed_send))
         listening = asyncio.ensure_future(self._wait_disconnect(receive))
         try:
             await asyncio.wait({streaming, listening}, return_when=asyncio.FIRST_COMPLETED)
@@ -341,7 +352,7 @@ class FrameStreamResponse(StreamingResponse):
             self._on_close()
         if streaming.done() and not streaming.cancelled():
             exc = streaming.exception()
-            if isinstance(exc, StreamAborted):
+            if isinstance(exc, StreamAborted | SlowClient):
                 # The headers are gone: ending without the last chunk tells the client the body is
                 # incomplete (docs/streaming.md); one log line, not a traceback.
                 log.warning("stream aborted: %s", exc)

@@ -217,3 +217,24 @@ def test_a_chunk_that_cannot_be_built_ends_the_http_stream_and_is_reported_on_th
         assert [m["type"] for m in messages] == ["plan", "chunk_error", "complete"]
         assert messages[1]["chunk"] == [0, 0, 0] and "longer than" in messages[1]["detail"]
         assert messages[2] == {"type": "complete", "seq": 3, "sent": 0}
+
+
+def test_a_client_that_stops_reading_loses_its_stream() -> None:
+    """A reader that never reads: once the socket buffers are full the write blocks, and after
+    stream_send_timeout the server drops the stream and frees the client's slot."""
+    import socket
+
+    with start_server(stream_send_timeout=0.5, max_streams_per_client=1) as srv:
+        host, port = srv.url.removeprefix("http://").split(":")
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        sock.connect((host, int(port)))
+        try:
+            path = "/v1/worlds/slow-reader/stream?cx=0&cy=0&cz=0&radius=8"
+            sock.sendall(f"GET {path} HTTP/1.1\r\nHost: {host}\r\n\r\n".encode())
+            assert wait_until(lambda: metric(srv.url, "worldgen_streams_open", 'protocol="http"') == 1, 5)
+            assert wait_until(lambda: metric(srv.url, "worldgen_streams_open", 'protocol="http"') == 0, 30)
+            r = httpx.get(srv.url + "/v1/worlds/slow-reader/stream?cx=0&cy=0&cz=0&radius=0", timeout=30)
+            assert r.status_code == 200
+        finally:
+            sock.close()

@@ -66,9 +66,7 @@ class StreamRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    coords: list[Triple] = Field(
-        min_length=1, description="Chunk coordinates [cx, cy, cz]; duplicates are sent once"
-    )
+    coords: list[Triple] = Field(min_length=1, description="Chunk coordinates [cx, cy, cz]; duplicates are sent once")
     centre: Triple | None = Field(
         None, description="If given, the chunks are sent nearest-first from this chunk; else in list order"
     )
@@ -112,6 +110,7 @@ def _respond(
         state.count_frames(frames, "http"),
         on_close=on_close,
         media_type=STREAM_MEDIA_TYPE,
+        send_timeout=request.app.state.settings.stream_send_timeout,
         headers={"X-Chunk-Count": str(len(coords)), "Cache-Control": "no-store"},
     )
 
@@ -197,9 +196,7 @@ async def post_stream(request: Request, chunks: Chunks, settings: SettingsDep, s
         errors = [{**e, "loc": ("body", *e["loc"])} for e in exc.errors(include_url=False)]
         raise RequestValidationError(json.loads(json.dumps(errors, default=str))) from None
     if len(body.coords) > settings.stream_max_coords:
-        raise OptionError(
-            "coords", f"at most {settings.stream_max_coords} coordinates, got {len(body.coords)}"
-        )
+        raise OptionError("coords", f"at most {settings.stream_max_coords} coordinates, got {len(body.coords)}")
     coords = []
     for i, c in enumerate(body.coords):
         try:

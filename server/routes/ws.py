@@ -35,7 +35,14 @@ from worldgen.seeds import seed_to_int
 from ..ordering import Direction, Region, replan
 from ..service import ChunkService, MeshOptions
 from ..settings import Settings
-from ..streaming import StreamState, WindowedBuilder, check_region, encode_chunk_frame, parse_direction
+from ..streaming import (
+    SlowClient,
+    StreamState,
+    WindowedBuilder,
+    check_region,
+    encode_chunk_frame,
+    parse_direction,
+)
 
 __all__ = ["Close", "ProtocolError", "router"]
 
@@ -305,8 +312,17 @@ class WsSession:
         self.wake.set()
 
     # -- sending (the scheduler task is the only sender) ---------------------------------------
+    async def _send(self, message: str | bytes) -> None:
+        # A client that acks but does not read fills the socket buffers; past the timeout it is dropped.
+        timeout = self.settings.stream_send_timeout
+        send = self.ws.send_bytes(message) if isinstance(message, bytes) else self.ws.send_text(message)
+        try:
+            await asyncio.wait_for(send, timeout)
+        except TimeoutError:
+            raise SlowClient(f"a write blocked for {timeout:g} s") from None
+
     async def send_json(self, msg: dict[str, Any]) -> None:
-        await self.ws.send_text(json.dumps(msg, separators=(",", ":")))
+        await self._send(json.dumps(msg, separators=(",", ":")))
 
     async def flush(self) -> None:
         while self.outbox:
@@ -317,7 +333,7 @@ class WsSession:
             self.sent.add(coord)
             self.unacked += 1
             self.sent_in_plan += 1
-            await self.ws.send_bytes(encode_chunk_frame(coord, data))
+            await self._send(encode_chunk_frame(coord, data))
             self.frames.inc()
             while self.outbox:  # e.g. a re-plan that arrived during the send
                 await self.send_json(self.outbox.popleft())
@@ -394,6 +410,8 @@ async def chunk_socket(websocket: WebSocket, seed: str) -> None:
             await _refuse(websocket, failure.code, failure.field, failure.detail)
         elif failure is not None:
             raise failure
+    except SlowClient as exc:
+        log.warning("websocket from %s dropped: %s", client, exc)
     except (WebSocketDisconnect, OSError, RuntimeError) as exc:
         # The client went away while we were sending (RuntimeError: send after close).
         log.debug("websocket closed while sending: %r", exc)

@@ -12,7 +12,7 @@ import pytest
 import zstandard
 from server_fixtures import RunningServer, server  # noqa: F401  (pytest fixture)
 
-from worldgen import World, meshing, wire
+from worldgen import World, wire
 from worldgen.coords import CHUNK_SIZE, CHUNK_X_RANGE
 
 SEED = "hello"
@@ -22,12 +22,7 @@ COORDS = [(0, 0, 0), (1, 0, -1), (0, -1, 0), (3, -20, 2), (0, 5, 0)]
 
 
 def library_mesh(world: World, coord: tuple[int, int, int], layout: str, ao: int, mesher: str) -> bytes:
-    chunk_mesh = getattr(world, "chunk_mesh", None)
-    if chunk_mesh is not None:
-        return bytes(chunk_mesh(*coord, layout=layout, ao=ao, mesher=mesher))
-    # World.chunk_mesh has not landed yet: its documented composition.
-    mesh = meshing.mesh_chunk(world.chunk_voxels(*coord, padding=1), ao=ao, mesher=mesher)
-    return bytes(wire.encode_mesh(mesh, coord, layout=layout))
+    return bytes(world.chunk_mesh(*coord, layout=layout, ao=ao, mesher=mesher))
 
 
 def mesh_url(server: RunningServer, coord: tuple[int, int, int], seed: str = SEED, query: str = "") -> str:  # noqa: F811

@@ -194,3 +194,17 @@ def test_frame_option_errors() -> None:
         with pytest.raises(OptionError) as e:
             encode_frame(*args)  # type: ignore[arg-type]
         assert e.value.field == field
+
+
+def test_fast_and_general_compact_paths_agree() -> None:
+    # A "culled" mesh whose quads are not all 1x1 takes the general path and still encodes right.
+    greedy = mesh_chunk(synthetic_padded(0, 0, 0), mesher="greedy")
+    relabelled = ChunkMesh(greedy.opaque, greedy.cutout, greedy.translucent, 4, "culled")
+    a = decode_mesh(encode_mesh(greedy, COORD))
+    b = decode_mesh(encode_mesh(relabelled, COORD))
+    for sa, sb in zip(a.passes, b.passes, strict=True):
+        assert (sa.vertices == sb.vertices).all() and (sa.indices == sb.indices).all()
+    # And the 1x1 fast path gives the general path's bytes.
+    culled = mesh_chunk(synthetic_padded(0, 0, 0))
+    as_greedy = ChunkMesh(culled.opaque, culled.cutout, culled.translucent, 4, "greedy")
+    assert encode_mesh(culled, COORD)[92:] == encode_mesh(as_greedy, COORD)[92:]

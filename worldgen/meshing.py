@@ -112,12 +112,8 @@ _I8 = np.int8
 FACE_NORMALS: npt.NDArray[np.int8] = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=_I8
 )
-FACE_U: npt.NDArray[np.int8] = np.array(
-    [[0, 0, -1], [0, 0, 1], [1, 0, 0], [1, 0, 0], [1, 0, 0], [-1, 0, 0]], dtype=_I8
-)
-FACE_V: npt.NDArray[np.int8] = np.array(
-    [[0, 1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1], [0, 1, 0], [0, 1, 0]], dtype=_I8
-)
+FACE_U: npt.NDArray[np.int8] = np.array([[0, 0, -1], [0, 0, 1], [1, 0, 0], [1, 0, 0], [1, 0, 0], [-1, 0, 0]], dtype=_I8)
+FACE_V: npt.NDArray[np.int8] = np.array([[0, 1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1], [0, 1, 0], [0, 1, 0]], dtype=_I8)
 CORNER_UV: Final = ((0, 0), (1, 0), (1, 1), (0, 1))
 for _arr in (FACE_NORMALS, FACE_U, FACE_V):
     _arr.setflags(write=False)
@@ -229,8 +225,12 @@ _AO_LUT = _ao_tables()
 _ctz: Any = _trailing_zeros  # an LLVM cttz intrinsic; Any because numba's typing of it confuses mypy
 _CLASSES = np.ascontiguousarray(RENDER_CLASSES)
 # An int64 table is measurably faster in the mask loop than the uint8 one (no widening per voxel).
-# Per block: bit 0 opaque, bit 1 translucent (as int64: measurably faster than uint8 in the mask loop).
-_CODE64 = ((RENDER_CLASSES == 1) | ((RENDER_CLASSES == 3) << 1)).astype(np.int64)
+# Per block: opaque at bit 0, non-air at bit 21, translucent at bit 42 (see the mask loop).
+_LANES = (
+    (RENDER_CLASSES == 1).astype(np.int64)
+    | ((RENDER_CLASSES != 0).astype(np.int64) << 21)
+    | ((RENDER_CLASSES == 3).astype(np.int64) << 42)
+)
 # Per block: 1 + index among translucent blocks, else 0. One bitmask per translucent block lets whole
 # rows of hidden faces inside water be culled at once instead of face by face.
 _TRANSLUCENT_IDS = np.flatnonzero(RENDER_CLASSES == 3)
@@ -247,7 +247,7 @@ def _popcount(v: int) -> int:  # pragma: no cover - numba
 
 
 @njit(cache=True)
-def _culled_kernel(vox, classes, code, tgroup, lut):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+def _culled_kernel(vox, classes, lanes, tgroup, lut):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
     """Culled faces of a padded chunk -> quads ``uint8[n, 8]`` per pass (opaque, cutout, translucent).
 
     Bitmask algorithm: per padded (x, y) row, a 34-bit mask along z of opaque and of non-air voxels.
@@ -256,6 +256,8 @@ def _culled_kernel(vox, classes, code, tgroup, lut):  # type: ignore[no-untyped-
     3-bit slices of neighbouring rows (x and y faces) or nine single bits (z faces).
     """
     n = vox.shape[0]
+    h = n // 2  # 17: a row is read as two halves of 17 voxels
+    m17 = (np.int64(1) << h) - 1
     opq = np.empty((n, n), np.int64)
     solid = np.empty((n, n), np.int64)
     trans = np.empty((n, n), np.int64)
@@ -266,18 +268,17 @@ def _culled_kernel(vox, classes, code, tgroup, lut):  # type: ignore[no-untyped-
     any_trans = False
     for i in range(n):
         for j in range(n):
-            o = np.int64(0)
-            s = np.int64(0)
-            t = np.int64(0)
             row = vox[i, j]
-            for k in range(n):
-                b = row[k]
-                c = code[b]
-                o |= (c & 1) << k
-                t |= (c >> 1) << k
-                s |= np.int64(b != 0) << k
-            opq[i, j] = o
-            solid[i, j] = s
+            # ``lanes[b]`` holds opaque at bit 0, non-air at bit 21, translucent at bit 42: one table
+            # load, shift and or per voxel build all three masks of a half row at once.
+            a = np.int64(0)
+            z = np.int64(0)
+            for k in range(h):
+                a |= lanes[row[k]] << k
+                z |= lanes[row[k + h]] << k
+            opq[i, j] = (a & m17) | ((z & m17) << h)
+            solid[i, j] = ((a >> 21) & m17) | (((z >> 21) & m17) << h)
+            t = ((a >> 42) & m17) | (((z >> 42) & m17) << h)
             trans[i, j] = t
             if t != 0:
                 any_trans = True
@@ -288,92 +289,112 @@ def _culled_kernel(vox, classes, code, tgroup, lut):  # type: ignore[no-untyped-
     interior = np.int64(0x1FFFFFFFE)
     n_opq = 0
     n_other = 0
+    # Rows with at least one voxel that has a non-opaque neighbour: the only rows that can show faces.
+    row_i = np.empty((n - 2) * (n - 2), np.int64)
+    row_j = np.empty((n - 2) * (n - 2), np.int64)
+    nrows = 0
     for i in range(1, n - 1):
         for j in range(1, n - 1):
-            n_opq += _popcount(opq[i, j] & interior)
-            n_other += _popcount(solid[i, j] & ~opq[i, j] & interior)
-    # One buffer, three regions: switching between arrays in the loop costs refcounting per face.
-    base = np.array([0, 6 * n_opq, 6 * (n_opq + n_other)], np.int64)
-    out = np.empty((6 * (n_opq + 2 * n_other), 8), np.uint8)
-    counts = np.zeros(3, np.int64)
+            o = opq[i, j]
+            enclosed = opq[i + 1, j] & opq[i - 1, j] & opq[i, j + 1] & opq[i, j - 1] & (o >> 1) & (o << 1)
+            if solid[i, j] & ~enclosed & interior:
+                row_i[nrows] = i
+                row_j[nrows] = j
+                nrows += 1
+                n_opq += _popcount(o & interior)
+                n_other += _popcount(solid[i, j] & ~o & interior)
+    # One buffer of packed quads (one little-endian u64 = the 8 quad bytes), three regions: switching
+    # arrays in the loop would cost refcounting per face.
+    base1 = 6 * n_opq
+    base2 = 6 * (n_opq + n_other)
+    out = np.empty(6 * (n_opq + 2 * n_other), np.uint64)
+    q0 = 0
+    q1 = base1
+    q2 = base2
     for f in range(6):
-        for i in range(1, n - 1):
-            for j in range(1, n - 1):
-                if f == 0:
-                    nb = opq[i + 1, j]
-                elif f == 1:
-                    nb = opq[i - 1, j]
-                elif f == 2:
-                    nb = opq[i, j + 1]
-                elif f == 3:
-                    nb = opq[i, j - 1]
-                elif f == 4:
-                    nb = opq[i, j] >> 1
-                else:
-                    nb = opq[i, j] << 1
-                cand = solid[i, j] & ~nb & interior
-                if any_trans and (cand & trans[i, j]) != 0:
-                    hidden = np.int64(0)
-                    for g in range(ngroups):
-                        mine = group[g, i, j]
-                        if f == 0:
-                            other = group[g, i + 1, j]
-                        elif f == 1:
-                            other = group[g, i - 1, j]
-                        elif f == 2:
-                            other = group[g, i, j + 1]
-                        elif f == 3:
-                            other = group[g, i, j - 1]
-                        elif f == 4:
-                            other = mine >> 1
-                        else:
-                            other = mine << 1
-                        hidden |= mine & other
-                    cand &= ~hidden
-                while cand != 0:
-                    k = _ctz(cand)
-                    cand &= cand - 1
-                    b = vox[i, j, k]
-                    c = classes[b]
+        fword = (np.uint64(f) << np.uint64(24)) | np.uint64(0x0001010000000000)
+        for r in range(nrows):
+            i = row_i[r]
+            j = row_j[r]
+            if f == 0:
+                nb = opq[i + 1, j]
+            elif f == 1:
+                nb = opq[i - 1, j]
+            elif f == 2:
+                nb = opq[i, j + 1]
+            elif f == 3:
+                nb = opq[i, j - 1]
+            elif f == 4:
+                nb = opq[i, j] >> 1
+            else:
+                nb = opq[i, j] << 1
+            cand = solid[i, j] & ~nb & interior
+            if any_trans and (cand & trans[i, j]) != 0:
+                hidden = np.int64(0)
+                for g in range(ngroups):
+                    mine = group[g, i, j]
                     if f == 0:
-                        ii, jj, kk = i + 1, j, k
+                        other = group[g, i + 1, j]
                     elif f == 1:
-                        ii, jj, kk = i - 1, j, k
+                        other = group[g, i - 1, j]
                     elif f == 2:
-                        ii, jj, kk = i, j + 1, k
+                        other = group[g, i, j + 1]
                     elif f == 3:
-                        ii, jj, kk = i, j - 1, k
+                        other = group[g, i, j - 1]
                     elif f == 4:
-                        ii, jj, kk = i, j, k + 1
+                        other = mine >> 1
                     else:
-                        ii, jj, kk = i, j, k - 1
-                    if f < 2:
-                        sh = k - 1
-                        ring = ((opq[ii, j - 1] >> sh) & 7) | (((opq[ii, j] >> sh) & 7) << 3)
-                        ring |= ((opq[ii, j + 1] >> sh) & 7) << 6
-                    elif f < 4:
-                        sh = k - 1
-                        ring = ((opq[i - 1, jj] >> sh) & 7) | (((opq[i, jj] >> sh) & 7) << 3)
-                        ring |= ((opq[i + 1, jj] >> sh) & 7) << 6
-                    else:
-                        ring = np.int64(0)
-                        for t in range(3):
-                            for w in range(3):
-                                ring |= ((opq[i - 1 + t, j - 1 + w] >> kk) & 1) << (3 * t + w)
-                    q = base[c - 1] + counts[c - 1]
-                    out[q, 0] = i - 1
-                    out[q, 1] = j - 1
-                    out[q, 2] = k - 1
-                    out[q, 3] = f
-                    out[q, 4] = b
-                    out[q, 5] = 1
-                    out[q, 6] = 1
-                    out[q, 7] = lut[f, ring]
-                    counts[c - 1] += 1
+                        other = mine << 1
+                    hidden |= mine & other
+                cand &= ~hidden
+            if cand == 0:
+                continue
+            row = vox[i, j]
+            lut_f = lut[f]
+            xy = np.uint64(i - 1) | (np.uint64(j - 1) << np.uint64(8)) | fword
+            if f < 2:
+                ii = i + 1 if f == 0 else i - 1
+                r0 = opq[ii, j - 1]
+                r1 = opq[ii, j]
+                r2 = opq[ii, j + 1]
+            elif f < 4:
+                jj = j + 1 if f == 2 else j - 1
+                r0 = opq[i - 1, jj]
+                r1 = opq[i, jj]
+                r2 = opq[i + 1, jj]
+            while cand != 0:
+                k = _ctz(cand)
+                cand &= cand - 1
+                b = row[k]
+                if f < 4:
+                    sh = k - 1
+                    ring = ((r0 >> sh) & 7) | (((r1 >> sh) & 7) << 3) | (((r2 >> sh) & 7) << 6)
+                else:
+                    kk = k + 1 if f == 4 else k - 1
+                    ring = np.int64(0)
+                    for t in range(3):
+                        for w in range(3):
+                            ring |= ((opq[i - 1 + t, j - 1 + w] >> kk) & 1) << (3 * t + w)
+                word = (
+                    xy
+                    | (np.uint64(k - 1) << np.uint64(16))
+                    | (np.uint64(b) << np.uint64(32))
+                    | (np.uint64(lut_f[ring]) << np.uint64(56))
+                )
+                c = classes[b]
+                if c == 1:
+                    out[q0] = word
+                    q0 += 1
+                elif c == 2:
+                    out[q1] = word
+                    q1 += 1
+                else:
+                    out[q2] = word
+                    q2 += 1
     return (
-        out[base[0] : base[0] + counts[0]].copy(),
-        out[base[1] : base[1] + counts[1]].copy(),
-        out[base[2] : base[2] + counts[2]].copy(),
+        out[0:q0].copy().view(np.uint8).reshape(q0, 8),
+        out[base1:q1].copy().view(np.uint8).reshape(q1 - base1, 8),
+        out[base2:q2].copy().view(np.uint8).reshape(q2 - base2, 8),
     )
 
 
@@ -381,62 +402,76 @@ def _culled_kernel(vox, classes, code, tgroup, lut):  # type: ignore[no-untyped-
 def _greedy_one(quads, tangent_a, tangent_b, normal_axis, u_is_a):  # type: ignore[no-untyped-def]  # pragma: no cover
     """Merge the unit faces of one pass into rectangles of equal (block, packed AO) key.
 
-    Per face and layer, over the 32x32 grid of the tangent axes (a, b): take the lowest free cell, grow
-    along b while the key matches, then along a while the whole strip matches. ``occ`` holds one
-    32-bit mask along b per (face, layer, a), so the scan costs per face, not per cell.
+    Faces are bucketed by (face, layer) with a counting sort; per bucket, over the 32x32 grid of the
+    tangent axes (a, b): take the lowest free cell, grow along b while the key matches, then along a
+    while the whole strip matches. ``occ`` holds one 32-bit mask along b per row a, so the scan costs
+    per face, not per cell, and the grid is one reused 4 KiB array.
     """
     size = 32
-    keys = np.empty((6, size, size, size), np.int32)  # read only where ``occ`` is set
-    occ = np.zeros((6, size, size), np.int64)
-    for q in range(quads.shape[0]):
+    nq = quads.shape[0]
+    start = np.zeros(6 * size + 1, np.int64)
+    for q in range(nq):
         f = quads[q, 3]
-        na = normal_axis[f]
+        start[f * size + quads[q, normal_axis[f]] + 1] += 1
+    for bkt in range(6 * size):
+        start[bkt + 1] += start[bkt]
+    fill = start[:-1].copy()
+    order = np.empty(nq, np.int64)
+    for q in range(nq):
+        f = quads[q, 3]
+        bkt = f * size + quads[q, normal_axis[f]]
+        order[fill[bkt]] = q
+        fill[bkt] += 1
+    g = np.empty((size, size), np.int32)  # read only where ``m`` is set
+    m = np.zeros(size, np.int64)
+    out = np.empty((nq, 8), np.uint8)
+    n = 0
+    for bkt in range(6 * size):
+        if start[bkt] == start[bkt + 1]:
+            continue
+        f = bkt // size
+        layer = bkt % size
         ta = tangent_a[f]
         tb = tangent_b[f]
-        layer = quads[q, na]
-        a = quads[q, ta]
-        b = quads[q, tb]
-        keys[f, layer, a, b] = (np.int32(quads[q, 4]) << 8) | np.int32(quads[q, 7])
-        occ[f, layer, a] |= np.int64(1) << b
-    out = np.empty((quads.shape[0], 8), np.uint8)
-    n = 0
-    for f in range(6):
-        for layer in range(size):
-            m = occ[f, layer]
-            g = keys[f, layer]
-            for a in range(size):
-                while m[a] != 0:
-                    b = _ctz(m[a])
-                    key = g[a, b]
-                    wb = 1
-                    while b + wb < size and (m[a] >> (b + wb)) & 1 and g[a, b + wb] == key:
-                        wb += 1
-                    strip = ((np.int64(1) << wb) - 1) << b
-                    ha = 1
-                    while a + ha < size and (m[a + ha] & strip) == strip:
-                        ok = True
-                        for t in range(wb):
-                            if g[a + ha, b + t] != key:
-                                ok = False
-                                break
-                        if not ok:
+        for r in range(start[bkt], start[bkt + 1]):
+            q = order[r]
+            a = quads[q, ta]
+            b = quads[q, tb]
+            g[a, b] = (np.int32(quads[q, 4]) << 8) | np.int32(quads[q, 7])
+            m[a] |= np.int64(1) << b
+        for a in range(size):
+            while m[a] != 0:
+                b = _ctz(m[a])
+                key = g[a, b]
+                wb = 1
+                while b + wb < size and (m[a] >> (b + wb)) & 1 and g[a, b + wb] == key:
+                    wb += 1
+                strip = ((np.int64(1) << wb) - 1) << b
+                ha = 1
+                while a + ha < size and (m[a + ha] & strip) == strip:
+                    ok = True
+                    for t in range(wb):
+                        if g[a + ha, b + t] != key:
+                            ok = False
                             break
-                        ha += 1
-                    for s in range(ha):
-                        m[a + s] &= ~strip
-                    out[n, normal_axis[f]] = layer
-                    out[n, tangent_a[f]] = a
-                    out[n, tangent_b[f]] = b
-                    out[n, 3] = f
-                    out[n, 4] = key >> 8
-                    if u_is_a[f]:
-                        out[n, 5] = ha
-                        out[n, 6] = wb
-                    else:
-                        out[n, 5] = wb
-                        out[n, 6] = ha
-                    out[n, 7] = key & 255
-                    n += 1
+                    if not ok:
+                        break
+                    ha += 1
+                for s in range(ha):
+                    m[a + s] &= ~strip
+                out[n, normal_axis[f]] = layer
+                out[n, ta] = a
+                out[n, tb] = b
+                out[n, 3] = f
+                out[n, 4] = key >> 8
+                if u_is_a[f]:
+                    out[n, 5] = ha
+                    out[n, 6] = wb
+                else:
+                    out[n, 5] = wb
+                    out[n, 6] = ha
+                out[n, 7] = key & 255
+                n += 1
     return out[:n].copy()
 
 
@@ -545,7 +580,7 @@ def mesh_chunk(padded: npt.NDArray[np.uint8], *, ao: int = 4, mesher: str = "cul
     """
     vox = _check_options(padded, ao, mesher)
     lut = _AO_LUT[0 if ao == 4 else 1]
-    subs = _culled_kernel(vox, _CLASSES, _CODE64, _TGROUP, lut)
+    subs = _culled_kernel(vox, _CLASSES, _LANES, _TGROUP, lut)
     if mesher == "greedy":
         subs = tuple(_greedy_one(s, *_GREEDY_AXES) for s in subs)
     return ChunkMesh(SubMesh(subs[0]), SubMesh(subs[1]), SubMesh(subs[2]), int(ao), str(mesher))

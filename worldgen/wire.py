@@ -94,6 +94,7 @@ Frames are 4-byte multiples, so payloads in a stream buffer that starts aligned 
 from __future__ import annotations
 
 import struct
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import IntEnum
@@ -140,6 +141,7 @@ _STRIDES: Final = (COMPACT_VERTEX.itemsize, STANDARD_VERTEX.itemsize)  # 8, 20
 
 _MESH_HEAD = struct.Struct("<4sHHIiiiBBBBI")
 _SUB = struct.Struct("<IIIIB3s")
+_MESH_HEADER = struct.Struct(_MESH_HEAD.format + "IIIIB3x" * 3)  # the whole header, for the encoder
 MESH_HEADER_SIZE: Final = _MESH_HEAD.size + 3 * _SUB.size  # 92
 _VOX_HEAD = struct.Struct("<4sHHIiiiBBHI")
 VOXEL_HEADER_SIZE: Final = _VOX_HEAD.size  # 32
@@ -157,6 +159,25 @@ U8 = npt.NDArray[np.uint8]
 
 def _pad4(n: int) -> int:
     return (n + 3) & ~3
+
+
+_SCRATCH = threading.local()
+_SCRATCH_MAX = 1 << 20
+
+
+def _scratch(size: int) -> U8:
+    """A per-thread reusable work buffer for payloads up to 1 MiB.
+
+    A fresh buffer per call costs more than the encoding itself on this VM: freeing it (with the
+    ``bytes`` copy) lets malloc trim the heap, so the next call page-faults the memory back in.
+    """
+    if size > _SCRATCH_MAX:
+        return np.empty(size, np.uint8)
+    buf: U8 | None = getattr(_SCRATCH, "buf", None)
+    if buf is None:
+        buf = np.empty(_SCRATCH_MAX, np.uint8)
+        _SCRATCH.buf = buf
+    return buf[:size]
 
 
 def _coord(coord: object) -> ChunkCoord:
@@ -201,6 +222,50 @@ def _fill_compact(quads, base, kuw, kvw, flip, verts, idx):  # type: ignore[no-u
         _fill_indices(idx, q, flip[packed])
 
 
+def _unit_tables() -> tuple[npt.NDArray[np.uint64], ...]:
+    """Tables for 1x1 quads (every culled quad): whole w0 offsets, w1 (u, v) bits, AO level fields."""
+    unit0 = (_W0_BASE + _W0_KU + _W0_KV).reshape(-1).astype(np.uint64)  # [4 * face + corner]
+    uv1 = np.array([0, 1 << 16, (1 << 16) | (1 << 22), 1 << 22], np.uint64)
+    levels = np.zeros((256, 4), np.uint64)
+    for packed in range(256):
+        for c in range(4):
+            levels[packed, c] = ((packed >> (2 * c)) & 3) << 23
+    # Index pairs (two u16 per u32 word) relative to the quad's first vertex: [not flipped, flipped].
+    pairs = np.array([[0 | 1 << 16, 2 | 0 << 16, 2 | 3 << 16], [0 | 1 << 16, 3 | 1 << 16, 2 | 3 << 16]], np.uint64)
+    return unit0, uv1, levels, pairs
+
+
+_UNIT0, _UV1, _LEVELS, _PAIRS = _unit_tables()
+
+
+@njit(cache=True)
+def _fill_compact_unit16(quads64, unit0, uv1, levels, flip, pairs, verts64, idx32):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Compact vertices of 1x1 quads, uint16 indices written in pairs (vertex_count <= 65536).
+
+    Returns False, having written garbage, at the first quad that is not 1x1.
+    """
+    m8 = np.uint64(0xFF)
+    for q in range(quads64.shape[0]):
+        word = quads64[q]  # the 8 quad bytes: x, y, z, face, block, su, sv, ao_packed
+        if (word >> np.uint64(40)) & np.uint64(0xFFFF) != np.uint64(0x0101):
+            return False
+        cell = (word & m8) | (((word >> np.uint64(8)) & m8) << np.uint64(6))
+        cell |= ((word >> np.uint64(16)) & m8) << np.uint64(12)
+        f4 = ((word >> np.uint64(24)) & m8) * np.uint64(4)
+        packed = word >> np.uint64(56)
+        w1 = ((word >> np.uint64(32)) & m8) | (packed << np.uint64(8))
+        b = 4 * q
+        for c in range(4):
+            verts64[b + c] = (cell + unit0[f4 + c] + levels[packed, c]) | ((w1 | uv1[c]) << np.uint64(32))
+        fl = 1 if flip[packed] else 0
+        base = np.uint64(b | (b << 16))  # b + 3 <= 65535, so the low half never carries
+        i = 3 * q
+        idx32[i] = np.uint32(pairs[fl, 0] + base)
+        idx32[i + 1] = np.uint32(pairs[fl, 1] + base)
+        idx32[i + 2] = np.uint32(pairs[fl, 2] + base)
+    return True
+
+
 @njit(cache=True)
 def _fill_standard(quads, k0, ku, kv, flip, f16, pos, uv, idx):  # type: ignore[no-untyped-def]  # pragma: no cover
     for q in range(quads.shape[0]):
@@ -232,9 +297,7 @@ def _fill_indices(idx, q, flipped):  # type: ignore[no-untyped-def]  # pragma: n
         idx[i + 3], idx[i + 4], idx[i + 5] = b, b + 2, b + 3
 
 
-def encode_mesh(
-    mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, layout: str = "compact"
-) -> bytes:
+def encode_mesh(mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, layout: str = "compact") -> bytes:
     """Encode a chunk mesh as a wire v1 mesh payload (``layout`` ``"compact"`` or ``"standard"``)."""
     if layout not in LAYOUTS:
         raise OptionError("layout", f"must be one of {', '.join(LAYOUTS)}, got {layout!r}")
@@ -243,7 +306,7 @@ def encode_mesh(
     cc = _coord(coord)
     lay = LAYOUTS.index(layout)
     stride = _STRIDES[lay]
-    records = []
+    fields: list[int] = []
     cursor = MESH_HEADER_SIZE
     for sub in mesh.passes:
         nq = len(sub)
@@ -252,19 +315,28 @@ def encode_mesh(
         voff = cursor
         ioff = _pad4(voff + vc * stride)
         cursor = _pad4(ioff + ic * isz)
-        records.append((vc, ic, voff, ioff, isz))
-    buf = np.zeros(cursor, np.uint8)
-    head = memoryview(buf)  # type: ignore[arg-type]  # numpy arrays are buffers; the stubs disagree
-    _MESH_HEAD.pack_into(
-        head, 0, MESH_MAGIC, FORMAT_VERSION, MESH_HEADER_SIZE, GENERATOR_VERSION, cc.cx, cc.cy, cc.cz,
-        lay, mesh.ao, MESHERS.index(mesh.mesher), stride, cursor,
+        fields += (vc, ic, voff, ioff, isz)
+    # Every byte is written below: sections are multiples of 4 (8 or 20 per vertex, 12 or 24 per quad
+    # of indices), so there is no alignment gap to clear.
+    buf = _scratch(cursor)
+    _MESH_HEADER.pack_into(
+        memoryview(buf),  # type: ignore[arg-type]  # numpy arrays are buffers; the stubs disagree
+        0, MESH_MAGIC, FORMAT_VERSION, MESH_HEADER_SIZE, GENERATOR_VERSION, cc.cx, cc.cy, cc.cz,
+        lay, mesh.ao, MESHERS.index(mesh.mesher), stride, cursor, *fields,
     )  # fmt: skip
-    for p, (sub, (vc, ic, voff, ioff, isz)) in enumerate(zip(mesh.passes, records, strict=True)):
-        _SUB.pack_into(head, _MESH_HEAD.size + p * _SUB.size, vc, ic, voff, ioff, isz, _ZERO3)
+    for p, sub in enumerate(mesh.passes):
+        vc, ic, voff, ioff, isz = fields[5 * p : 5 * p + 5]
         if vc == 0:
             continue
-        idx = buf[ioff : ioff + ic * isz].view(np.uint16 if isz == 2 else np.uint32)
         vbytes = buf[voff : voff + vc * stride]
+        ibytes = buf[ioff : ioff + ic * isz]
+        if lay == 0 and isz == 2 and mesh.mesher == "culled":
+            quads64 = np.ascontiguousarray(sub.quads).reshape(-1).view(np.uint64)
+            if _fill_compact_unit16(
+                quads64, _UNIT0, _UV1, _LEVELS, _FLIP, _PAIRS, vbytes.view(np.uint64), ibytes.view(np.uint32)
+            ):
+                continue
+        idx = ibytes.view(np.uint16 if isz == 2 else np.uint32)
         if lay == 0:
             verts = vbytes.view(np.uint32).reshape(vc, 2)
             _fill_compact(sub.quads, _W0_BASE, _W0_KU, _W0_KV, _FLIP, verts, idx)
@@ -564,9 +636,7 @@ def encode_frame(coord: ChunkCoord | tuple[int, int, int], payload: bytes, kind:
     if struct.unpack_from("<iii", head, 12) != tuple(cc):
         raise OptionError("coord", f"{tuple(cc)} differs from the payload's coordinates")
     n = len(payload)
-    return b"".join(
-        (_FRAME_HEAD.pack(FRAME_MAGIC, n, cc.cx, cc.cy, cc.cz, fk, _ZERO3), payload, bytes(_pad4(n) - n))
-    )
+    return b"".join((_FRAME_HEAD.pack(FRAME_MAGIC, n, cc.cx, cc.cy, cc.cz, fk, _ZERO3), payload, bytes(_pad4(n) - n)))
 
 
 def decode_frame(data: bytes | bytearray | memoryview, offset: int = 0) -> tuple[Frame, int]:

@@ -17,7 +17,7 @@ from .errors import install_error_handlers
 from .fastpath import ChunkFastPath
 from .metrics import Metrics, MetricsMiddleware
 from .pool import WorkerPool
-from .routes import chunks, meta, stream, ws
+from .routes import chunks, meta, stream, viewer, ws
 from .service import ChunkService
 from .settings import Settings
 
@@ -79,6 +79,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(meta.router)
     app.include_router(stream.router)
     app.include_router(ws.router)
+    viewer.include_viewer(app)
     app.add_middleware(ChunkFastPath, service=lambda: getattr(app.state, "chunks", None), metrics=metrics)
     if settings.cors_origins:
         app.add_middleware(

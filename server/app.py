@@ -20,6 +20,7 @@ from .pool import WorkerPool
 from .routes import chunks, meta, stream, viewer, ws
 from .service import ChunkService
 from .settings import Settings
+from .shared_cache import SharedCache, SharedCacheMetrics
 
 __all__ = ["create_app"]
 
@@ -34,6 +35,7 @@ options): responses carry a strong ETag and `Cache-Control: immutable`. Errors a
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings if settings is not None else Settings()
     metrics = Metrics()
+    shared_metrics = SharedCacheMetrics(metrics.registry) if settings.redis_url else None
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -47,8 +49,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             on_restart=metrics.worker_restarts.inc,
         )
         cache = ResponseCache(settings.cache_bytes)
+        shared = (
+            SharedCache(
+                settings.redis_url,
+                ttl=settings.redis_ttl,
+                max_body_bytes=settings.redis_max_body_bytes,
+                timeout=settings.redis_timeout,
+                failure_threshold=settings.redis_failure_threshold,
+                cooldown=settings.redis_cooldown,
+                metrics=shared_metrics,
+            )
+            if settings.redis_url and shared_metrics is not None
+            else None
+        )
         service = ChunkService(
-            pool, cache, metrics, gzip_level=settings.gzip_level, zstd_level=settings.zstd_level
+            pool, cache, metrics, gzip_level=settings.gzip_level, zstd_level=settings.zstd_level, shared=shared
         )
         metrics.bind(
             queue_depth=pool.queue_depth,
@@ -60,10 +75,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.pool = pool
         app.state.cache = cache
         app.state.chunks = service
+        app.state.shared_cache = shared
         try:
             yield
         finally:
             await pool.close()
+            if shared is not None:
+                await shared.close()
 
     app = FastAPI(
         title="voxel-worldgen",

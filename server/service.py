@@ -3,9 +3,10 @@
 ::
 
     route -> ChunkService.mesh/voxels -> ResponseCache (hit: done)
+                                      -> SharedCache (Redis, optional; hit: into ResponseCache, done)
                                       -> WorkerPool.run (single-flight, bounded queue, timeout)
                                          -> worker process: fill -> mesh -> encode -> bytes
-                                      -> ResponseCache.put
+                                      -> ResponseCache.put, SharedCache.put
 
 Exceptions a caller must expect (all map to HTTP responses in :mod:`server.errors`)::
 
@@ -38,6 +39,7 @@ if TYPE_CHECKING:
     from .cache import ResponseCache
     from .metrics import Metrics
     from .pool import WorkerPool
+    from .shared_cache import SharedCache
 
 __all__ = [
     "Body",
@@ -96,8 +98,10 @@ class ChunkService:
         *,
         gzip_level: int = 6,
         zstd_level: int = 3,
+        shared: SharedCache | None = None,
     ) -> None:
         self._pool = pool
+        self._shared = shared
         self._cache = cache
         self._metrics = metrics
         self._gzip_level = gzip_level
@@ -152,11 +156,19 @@ class ChunkService:
             self._metrics.cache_hits.labels(kind).inc()
             return body
         self._metrics.cache_misses.labels(kind).inc()
+        if self._shared is not None:  # second level, shared by replicas (None when Redis fails)
+            shared = await self._shared.get(etag)
+            if shared is not None:
+                body = Body(shared, etag)
+                self._cache.put(body)
+                return body
         data, timings = await self._pool.run(etag, fn, *args)
         for stage, seconds in timings:
             self._metrics.build_seconds.labels(stage).observe(seconds)
         body = Body(data, etag)
         self._cache.put(body)
+        if self._shared is not None:
+            await self._shared.put(etag, data)
         return body
 
     async def encoded(self, body: Body, encoding: Encoding) -> bytes:

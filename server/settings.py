@@ -92,6 +92,20 @@ class Settings(BaseSettings):
     )
     # <<< stream/WS limits
 
+    # -- shared cache (server/shared_cache.py; see docs/deploy.md) ------------------------------
+    redis_url: str | None = Field(
+        default=None, description="Redis URL of the cache shared by replicas, e.g. redis://redis:6379/0 (none: off)"
+    )
+    redis_ttl: int = Field(default=7 * 24 * 3600, ge=1, description="Seconds a body is kept in Redis")
+    redis_max_body_bytes: int = Field(
+        default=4 * 1024 * 1024, ge=0, description="Largest body stored in Redis (bytes)"
+    )
+    redis_timeout: float = Field(default=0.1, gt=0, description="Seconds a Redis call may take before it is a miss")
+    redis_failure_threshold: int = Field(
+        default=5, ge=1, description="Consecutive Redis failures that open the circuit breaker"
+    )
+    redis_cooldown: float = Field(default=10.0, gt=0, description="Seconds the breaker skips Redis once open")
+
     # -- logging ------------------------------------------------------------------------------
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
     json_logs: bool = False

@@ -27,6 +27,10 @@ def test_bad_options_name_the_field(kwargs: dict[str, object], field: str) -> No
     with pytest.raises(OptionError) as e:
         mesh_chunk(GOOD, **kwargs)  # type: ignore[arg-type]
     assert e.value.field == field
+    options = {"ao": 4, "mesher": "culled", **kwargs}
+    with pytest.raises(OptionError) as e:
+        meshing.check_mesh_options(options["ao"], options["mesher"])
+    assert e.value.field == field
 
 
 @pytest.mark.parametrize(

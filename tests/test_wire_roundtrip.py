@@ -208,3 +208,9 @@ def test_fast_and_general_compact_paths_agree() -> None:
     culled = mesh_chunk(synthetic_padded(0, 0, 0))
     as_greedy = ChunkMesh(culled.opaque, culled.cutout, culled.translucent, 4, "greedy")
     assert encode_mesh(culled, COORD)[92:] == encode_mesh(as_greedy, COORD)[92:]
+
+
+def test_warm_up_kernels_runs() -> None:
+    from worldgen.wire import warm_up_kernels
+
+    warm_up_kernels()

@@ -84,6 +84,7 @@ __all__ = [
     "Face",
     "SubMesh",
     "ao_level",
+    "check_mesh_options",
     "corner_positions",
     "flip_table",
     "mesh_chunk",
@@ -556,11 +557,19 @@ class ChunkMesh:
         return len(self.opaque) + len(self.cutout) + len(self.translucent)
 
 
-def _check_options(padded: object, ao: object, mesher: object) -> npt.NDArray[np.uint8]:
+def check_mesh_options(ao: object, mesher: object) -> None:
+    """Raise :class:`OptionError` naming ``"ao"`` or ``"mesher"`` unless both are valid.
+
+    For callers that want to refuse bad options before filling a chunk.
+    """
     if isinstance(ao, bool) or ao not in AO_MODES:
         raise OptionError("ao", f"must be 4 (0fps) or 3 (3-level), got {ao!r}")
     if mesher not in MESHERS:
         raise OptionError("mesher", f"must be one of {', '.join(MESHERS)}, got {mesher!r}")
+
+
+def _check_options(padded: object, ao: object, mesher: object) -> npt.NDArray[np.uint8]:
+    check_mesh_options(ao, mesher)
     if not isinstance(padded, np.ndarray):
         raise OptionError("padded", f"must be a numpy array, got {type(padded).__name__}")
     if padded.dtype != np.uint8:

@@ -127,6 +127,7 @@ __all__ = [
     "encode_mesh",
     "encode_voxels",
     "unpack_compact",
+    "warm_up_kernels",
 ]
 
 FORMAT_VERSION: Final = 1
@@ -238,8 +239,31 @@ def _unit_tables() -> tuple[npt.NDArray[np.uint64], ...]:
 _UNIT0, _UV1, _LEVELS, _PAIRS = _unit_tables()
 
 
+def warm_up_kernels() -> None:
+    """Compile (or load from the cache) every mesher and encoder specialisation, uint32 indices included.
+
+    :func:`worldgen.warm_up` covers the common paths; this also encodes a 3D checkerboard (98,304 quads,
+    uint32 indices) so the first huge chunk of a worker does not pay a JIT compile. ~10-30 ms once warm.
+    """
+    from .meshing import mesh_chunk
+
+    i, j, k = np.indices((34, 34, 34))
+    checker = ((i + j + k) % 2 == 0).astype(np.uint8)
+    single = np.zeros((34, 34, 34), np.uint8)
+    single[5, 5, 5] = 1
+    for ao in AO_MODES:
+        for mesher in MESHERS:
+            mesh = mesh_chunk(single, ao=ao, mesher=mesher)
+            for layout in LAYOUTS:
+                decode_mesh(encode_mesh(mesh, (0, 0, 0), layout=layout))
+    big = mesh_chunk(checker)
+    for layout in LAYOUTS:
+        encode_mesh(big, (0, 0, 0), layout=layout)
+    decode_voxels(encode_voxels(single, (0, 0, 0), padding=1))
+
+
 @njit(cache=True)
-def _fill_compact_unit16(quads64, unit0, uv1, levels, flip, pairs, verts64, idx32):  # type: ignore[no-untyped-def]  # pragma: no cover
+def _fill_compact_unit16(quads64, unit0, uv1, levels, flip, pairs, verts32, idx32):  # type: ignore[no-untyped-def]  # pragma: no cover
     """Compact vertices of 1x1 quads, uint16 indices written in pairs (vertex_count <= 65536).
 
     Returns False, having written garbage, at the first quad that is not 1x1.
@@ -256,7 +280,9 @@ def _fill_compact_unit16(quads64, unit0, uv1, levels, flip, pairs, verts64, idx3
         w1 = ((word >> np.uint64(32)) & m8) | (packed << np.uint64(8))
         b = 4 * q
         for c in range(4):
-            verts64[b + c] = (cell + unit0[f4 + c] + levels[packed, c]) | ((w1 | uv1[c]) << np.uint64(32))
+            # u32 views only: sections are 4-aligned, and one view type means one compiled version.
+            verts32[2 * (b + c)] = np.uint32(cell + unit0[f4 + c] + levels[packed, c])
+            verts32[2 * (b + c) + 1] = np.uint32(w1 | uv1[c])
         fl = 1 if flip[packed] else 0
         base = np.uint64(b | (b << 16))  # b + 3 <= 65535, so the low half never carries
         i = 3 * q
@@ -333,7 +359,7 @@ def encode_mesh(mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, la
         if lay == 0 and isz == 2 and mesh.mesher == "culled":
             quads64 = np.ascontiguousarray(sub.quads).reshape(-1).view(np.uint64)
             if _fill_compact_unit16(
-                quads64, _UNIT0, _UV1, _LEVELS, _FLIP, _PAIRS, vbytes.view(np.uint64), ibytes.view(np.uint32)
+                quads64, _UNIT0, _UV1, _LEVELS, _FLIP, _PAIRS, vbytes.view(np.uint32), ibytes.view(np.uint32)
             ):
                 continue
         idx = ibytes.view(np.uint16 if isz == 2 else np.uint32)

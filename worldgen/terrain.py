@@ -86,6 +86,7 @@ _OCEAN_FLOOR = np.zeros(32, dtype=np.uint8)
 for _b in (Biome.DEEP_OCEAN, Biome.OCEAN, Biome.FROZEN_OCEAN, Biome.BEACH):
     _OCEAN_FLOOR[_b] = 1
 _SWAMP = int(Biome.SWAMP)
+_AIR = np.uint8(Block.AIR)
 
 
 @njit(cache=True)
@@ -374,7 +375,20 @@ def fill_terrain(
     # row[k, iy, j]: the lattice lerped in x at the current column x (shared by all its z)
     row = np.zeros((4, nly, nlz))
     col = np.zeros((4, nly))
-    solid = np.empty(ny + 1, dtype=np.bool_)
+    # Per x slab, for the cave pass: solid[y, z] (only mountain columns can be non-solid below their
+    # cave top), the last carvable y of each column above / below sea level, and per segment and
+    # column the segment tests and the lerp coefficients (c0 + fy * dc) of the three cave fields.
+    solid = np.ones((ny + 1, n), dtype=np.bool_)
+    top_land = np.empty(n, dtype=np.int64)
+    top_sea = np.empty(n, dtype=np.int64)
+    seg_cheese = np.zeros((nly, n), dtype=np.bool_)
+    seg_spag = np.zeros((nly, n), dtype=np.bool_)
+    c0s = np.zeros((nly, n))
+    dcs = np.zeros((nly, n))
+    a0s = np.zeros((nly, n))
+    das = np.zeros((nly, n))
+    b0s = np.zeros((nly, n))
+    dbs = np.zeros((nly, n))
     eps = 1e-9  # margin for the segment tests below, far above float rounding of the lerp
     wlim = SPAGHETTI_WIDTH + eps
     seg_top = oy + ny
@@ -400,6 +414,7 @@ def fill_terrain(
             t = temperature[x + margin, z + margin]
             crust = CRUST_LAND if g > SEA_LEVEL + 2 else CRUST_SEA
             cave_lim = h - crust
+            cave_top = int(np.ceil(cave_lim)) - 1  # the last integer wy with wy < cave_lim
             frozen = BIOME_FROZEN[b]
             if a == 0.0:
                 # Plain column: solid below ground, by depth; then water (ice on top) or air.
@@ -450,6 +465,9 @@ def fill_terrain(
                     out[x, SEA_LEVEL - 1 - oy, z] = Block.ICE
                 for y in range(wet, ny):
                     out[x, y, z] = Block.AIR
+                if amax > 0.0:  # the slab may hold a mountain column's solid from an earlier x
+                    for y in range(ny + 1):
+                        solid[y, z] = True
             else:
                 for iy in range(oy0, oy1):
                     v0 = row[3, iy, j]
@@ -458,19 +476,19 @@ def fill_terrain(
                     wy = oy + y
                     base = h - (wy + 0.5)
                     if base > a:
-                        solid[y] = True
+                        solid[y, z] = True
                     elif base < -a:
-                        solid[y] = False
+                        solid[y, z] = False
                     else:
-                        solid[y] = base + a * _lerp_col(col, 3, ly0, wy) > 0.0
+                        solid[y, z] = base + a * _lerp_col(col, 3, ly0, wy) > 0.0
                 for y in range(ny):
                     wy = oy + y
-                    if not solid[y]:
+                    if not solid[y, z]:
                         if wy < SEA_LEVEL:
                             out[x, y, z] = Block.ICE if (frozen and wy == SEA_LEVEL - 1) else Block.WATER
                         else:
                             out[x, y, z] = Block.AIR
-                    elif not solid[y + 1]:  # exposed mountain surface
+                    elif not solid[y + 1, z]:  # exposed mountain surface
                         if wy > SNOW_LINE - 40.0 * t:
                             out[x, y, z] = Block.SNOW
                         elif wy < GRASS_LINE:
@@ -479,6 +497,11 @@ def fill_terrain(
                             out[x, y, z] = Block.STONE
                     else:
                         out[x, y, z] = Block.STONE
+            top_land[z] = oy - 1  # no carvable voxel
+            top_sea[z] = oy - 1
+            for iy in range(nly):
+                seg_cheese[iy, z] = False
+                seg_spag[iy, z] = False
             if not (oy < cave_lim and oy + ny > CAVE_FLOOR):
                 continue
             # Caves: a voxel is carved when cheese > threshold or both spaghetti fields are near 0.
@@ -506,39 +529,58 @@ def fill_terrain(
                 q = height[x + margin + dx, z + margin + dz] - amp[x + margin + dx, z + margin + dz]
                 low = min(low, q)
             sea_cave_top = low - crust
+            top_land[z] = cave_top
+            top_sea[z] = min(cave_top, int(np.ceil(sea_cave_top)) - 1)  # and wy < sea_cave_top
             for iy in range(s0, s1):
-                ly = ly0 + LATTICE_Y * iy
-                ya = max(ly, oy)
-                yb = min(ly + LATTICE_Y, seg_top)
                 c0 = col[0, iy]
                 c1 = col[0, iy + 1]
-                cheese = max(c0, c1) > CHEESE_THRESHOLD - eps
                 sa0 = col[1, iy]
                 sa1 = col[1, iy + 1]
                 sb0 = col[2, iy]
                 sb1 = col[2, iy + 1]
-                spag = not ((sa0 > wlim and sa1 > wlim) or (sa0 < -wlim and sa1 < -wlim)) and not (
+                seg_cheese[iy, z] = max(c0, c1) > CHEESE_THRESHOLD - eps
+                seg_spag[iy, z] = not ((sa0 > wlim and sa1 > wlim) or (sa0 < -wlim and sa1 < -wlim)) and not (
                     (sb0 > wlim and sb1 > wlim) or (sb0 < -wlim and sb1 < -wlim)
                 )
-                if not (cheese or spag):
-                    continue
-                dc = c1 - c0
-                da = sa1 - sa0
-                db = sb1 - sb0
-                for wy in range(ya, yb):
-                    y = wy - oy
-                    if not (wy < cave_lim and wy > CAVE_FLOOR):
-                        continue
-                    if a == 0.0:
-                        if not wy < g:
-                            continue
-                    elif not solid[y]:
-                        continue
-                    if wy < SEA_LEVEL and not wy < sea_cave_top:
-                        continue
-                    fy = fy_of[wy - ly]
-                    if (cheese and c0 + fy * dc > CHEESE_THRESHOLD) or (
-                        spag and abs(sa0 + fy * da) < SPAGHETTI_WIDTH and abs(sb0 + fy * db) < SPAGHETTI_WIDTH
-                    ):
-                        out[x, y, z] = Block.AIR
+                c0s[iy, z] = c0
+                dcs[iy, z] = c1 - c0
+                a0s[iy, z] = sa0
+                das[iy, z] = sa1 - sa0
+                b0s[iy, z] = sb0
+                dbs[iy, z] = sb1 - sb0
+        # Carve the slab, segment by segment and y by y, all columns z at once (contiguous in
+        # memory, no branches). A voxel (y, z) is a candidate when CAVE_FLOOR < wy <= its column's
+        # last carvable y (the sea-level bound below sea level) and solid; a column whose segment is
+        # out of its range has both tests False.
+        for iy in range(nly - 1):
+            any_seg = False
+            for z in range(n):
+                any_seg |= seg_cheese[iy, z] | seg_spag[iy, z]
+            if not any_seg:
+                continue
+            ly = ly0 + LATTICE_Y * iy
+            chz = seg_cheese[iy]
+            spz = seg_spag[iy]
+            c0z = c0s[iy]
+            dcz = dcs[iy]
+            a0z = a0s[iy]
+            daz = das[iy]
+            b0z = b0s[iy]
+            dbz = dbs[iy]
+            for wy in range(max(ly, oy, CAVE_FLOOR + 1), min(ly + LATTICE_Y, seg_top)):
+                y = wy - oy
+                fy = fy_of[wy - ly]
+                lim = top_land if wy >= SEA_LEVEL else top_sea
+                sol = solid[y]
+                outrow = out[x, y]
+                for z in range(n):
+                    carve = (wy <= lim[z]) & sol[z] & (
+                        (chz[z] & (c0z[z] + fy * dcz[z] > CHEESE_THRESHOLD))
+                        | (
+                            spz[z]
+                            & (abs(a0z[z] + fy * daz[z]) < SPAGHETTI_WIDTH)
+                            & (abs(b0z[z] + fy * dbz[z]) < SPAGHETTI_WIDTH)
+                        )
+                    )
+                    outrow[z] = _AIR if carve else outrow[z]
     return evaluated

@@ -78,6 +78,24 @@ def _columns(tables: NoiseTables, x0: int, z0: int, nx: int, nz: int) -> _Column
 
 
 @njit(cache=True)
+def _column_need(seed: np.uint64, ox: int, oz: int, n: int) -> npt.NDArray[np.uint8]:
+    """Which columns of the ``FEATURE_MARGIN``-wide footprint around an ``n x n`` cube at (ox, oz) are
+    read (the ``need`` of :func:`worldgen.terrain.chunk_columns`)."""
+    m = FEATURE_MARGIN
+    nn = n + 2 * m
+    need = np.zeros((nn, nn), dtype=np.uint8)
+    for x in range(m, m + n):
+        need[x, m - 1] = 1
+        need[x, m + n] = 1
+        need[m - 1, x] = 1
+        need[m + n, x] = 1
+        for z in range(m, m + n):
+            need[x, z] = 2
+    mark_tree_anchors(seed, ox, oz, n, n, ox - m, oz - m, need)
+    return need
+
+
+@njit(cache=True)
 def _fill_terrain_chunk(
     perm: npt.NDArray[np.int64],
     grad3: npt.NDArray[np.int64],
@@ -96,15 +114,7 @@ def _fill_terrain_chunk(
     m = FEATURE_MARGIN
     n = out.shape[0]
     nn = n + 2 * m
-    need = np.zeros((nn, nn), dtype=np.uint8)
-    for x in range(m, m + n):
-        need[x, m - 1] = 1
-        need[x, m + n] = 1
-        need[m - 1, x] = 1
-        need[m + n, x] = 1
-        for z in range(m, m + n):
-            need[x, z] = 2
-    mark_tree_anchors(seed, ox, oz, n, out.shape[2], ox - m, oz - m, need)
+    need = _column_need(seed, ox, oz, n)
     height = np.empty((nn, nn))
     ground = np.empty((nn, nn), dtype=np.int64)
     amp = np.empty((nn, nn))

@@ -54,6 +54,7 @@ def uvicorn_config(settings: Settings) -> uvicorn.Config:
         log_level=settings.log_level,
         access_log=settings.access_log,
         server_header=False,
+        timeout_graceful_shutdown=settings.graceful_timeout,
     )
 
 

@@ -5,7 +5,7 @@
     run(key, fn, *args)
       ├─ same key already queued or running -> wait on that job (single-flight)
       ├─ no free worker and queue full      -> Overloaded at once (503 + Retry-After)
-      └─ new job -> pending queue (ours, FIFO) -> executor, at most ``workers`` at a time
+      └─ new job -> pending queue (ours, FIFO) -> executor, at most ``slots`` (2 x workers) at a time
 
 The queue is held here, not in ``ProcessPoolExecutor`` (which moves submitted work into its call
 queue at once, where it can no longer be cancelled): a job whose last waiter is cancelled before a
@@ -14,7 +14,7 @@ worker takes it is simply dropped. A worker that dies breaks the executor
 is retried once (a job that kills its worker twice fails with :class:`WorkerCrashed`).
 
 A timed-out job fails for its waiters at once; its worker finishes it in the background and the
-slot is freed only then, so the pool never runs more than ``workers`` jobs.
+slot is freed only then, so the pool never holds more than ``slots`` jobs.
 """
 
 from __future__ import annotations
@@ -76,10 +76,15 @@ class WorkerPool:
         numba_cache_dir: str | None = None,
         start_method: str = "spawn",
         on_restart: Callable[[], None] | None = None,
+        prefetch: int = 1,
     ) -> None:
         if workers < 1:
             raise ValueError("workers must be >= 1")
         self.workers = workers
+        self.slots = workers * (1 + prefetch)
+        """Jobs handed to the executor at once: each worker has ``prefetch`` more waiting in its call
+        queue, so it starts the next job without a round trip through the busy event loop (such a
+        handed-over job can no longer be withdrawn)."""
         self.queue_limit = queue_limit
         self.job_timeout = job_timeout
         self.restarts = 0
@@ -133,7 +138,10 @@ class WorkerPool:
         self._pending.clear()
         executor, self._executor = self._executor, None
         if executor is not None:
-            await asyncio.to_thread(executor.shutdown, wait=True, cancel_futures=True)
+            try:
+                await asyncio.to_thread(executor.shutdown, wait=True, cancel_futures=True)
+            except RuntimeError:  # the interpreter is exiting: no new threads; do not wait
+                executor.shutdown(wait=False, cancel_futures=True)
 
     # -- state --------------------------------------------------------------------------------
     @property
@@ -144,12 +152,13 @@ class WorkerPool:
 
     @property
     def capacity(self) -> int:
-        return self.workers + self.queue_limit
+        return self.slots + self.queue_limit
 
     def queue_depth(self) -> int:
         return len(self._pending)
 
     def running(self) -> int:
+        """Jobs handed to the executor (running, or next in a worker's call queue)."""
         return self._running
 
     def retry_after(self) -> float:
@@ -164,7 +173,7 @@ class WorkerPool:
             raise WorkerCrashed("the worker pool is not running", 1.0)
         job = self._jobs.get(key)
         if job is None:
-            if self._running >= self.workers and len(self._pending) >= self.queue_limit:
+            if self._running >= self.slots and len(self._pending) >= self.queue_limit:
                 raise Overloaded(
                     f"the build queue is full ({self.queue_limit} jobs waiting); retry later",
                     self.retry_after(),
@@ -188,7 +197,7 @@ class WorkerPool:
             raise
 
     def _pump(self) -> None:
-        while self._pending and self._running < self.workers and self._executor is not None:
+        while self._pending and self._running < self.slots and self._executor is not None:
             _, job = self._pending.popitem(last=False)
             self._submit(job)
 

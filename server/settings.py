@@ -26,6 +26,9 @@ class Settings(BaseSettings):
     # -- network ------------------------------------------------------------------------------
     host: str = Field(default="127.0.0.1", description="Interface to listen on")
     port: int = Field(default=8000, ge=0, le=65535, description="TCP port (0: any free port)")
+    graceful_timeout: int = Field(
+        default=10, gt=0, description="Seconds open connections and streams get to finish on shutdown"
+    )
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Origins allowed by CORS (none by default)"
     )

@@ -49,26 +49,26 @@ def test_readiness_flips_only_after_warm_up(tiny: Tiny) -> None:
 
 def test_full_queue_answers_503_with_retry_after_at_once(tiny: Tiny) -> None:
     running, _ = tiny
-    urls = [f"{running.url}/v1/worlds/overload/chunks/{i}/0/0/mesh" for i in range(3)]
+    # 1 worker: one job running, one handed to it ahead (prefetch), one queued, the next refused.
+    urls = [f"{running.url}/v1/worlds/overload/chunks/{i}/0/0/mesh" for i in range(4)]
 
     async def go() -> list[tuple[int, float, httpx.Response]]:
         async with httpx.AsyncClient(timeout=30.0) as c:
 
             async def timed(i: int, url: str) -> tuple[int, float, httpx.Response]:
-                await asyncio.sleep(0.1 * i)  # arrive in order: running, queued, refused
+                await asyncio.sleep(0.1 * i)  # arrive in order: running, prefetched, queued, refused
                 t0 = time.monotonic()
                 r = await c.get(url)
                 return i, time.monotonic() - t0, r
 
-            # A fourth request identical to the queued one joins it instead of being refused.
-            return await asyncio.gather(*(timed(i, u) for i, u in enumerate([*urls, urls[1]])))
+            # A last request identical to the queued one joins it instead of being refused.
+            return await asyncio.gather(*(timed(i, u) for i, u in enumerate([*urls, urls[2]])))
 
     results = asyncio.run(go())
     by_index = {i: (dt, r) for i, dt, r in results}
-    assert by_index[0][1].status_code == 200
-    assert by_index[1][1].status_code == 200
-    assert by_index[3][1].status_code == 200
-    dt, refused = by_index[2]
+    for i in (0, 1, 2, 4):
+        assert by_index[i][1].status_code == 200, by_index[i][1].text
+    dt, refused = by_index[3]
     assert refused.status_code == 503, refused.text
     assert int(refused.headers["retry-after"]) >= 1
     assert refused.json() == {"detail": refused.json()["detail"], "field": None}

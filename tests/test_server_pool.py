@@ -76,16 +76,17 @@ def test_single_flight_shares_one_job(h: Harness) -> None:
 
 def test_full_queue_refuses_at_once(h: Harness) -> None:
     async def go() -> None:
-        jobs = [asyncio.ensure_future(h.pool.run(("q", i), worker.sleep_job, 0.5)) for i in range(4)]
+        n = h.pool.slots + h.pool.queue_limit
+        jobs = [asyncio.ensure_future(h.pool.run(("q", i), worker.sleep_job, 0.5)) for i in range(n)]
         await asyncio.sleep(0.05)
-        assert h.pool.running() == 2 and h.pool.queue_depth() == 2
+        assert h.pool.running() == h.pool.slots and h.pool.queue_depth() == h.pool.queue_limit
         t0 = time.monotonic()
         with pytest.raises(Overloaded) as info:
             await h.pool.run(("q", 99), worker.sleep_job, 0.5)
         assert time.monotonic() - t0 < 0.1
         assert info.value.retry_after >= 1
         # Joining a job already queued is not refused.
-        joined = asyncio.ensure_future(h.pool.run(("q", 3), worker.sleep_job, 0.5))
+        joined = asyncio.ensure_future(h.pool.run(("q", n - 1), worker.sleep_job, 0.5))
         await asyncio.gather(*jobs, joined)
 
     h.run(go())
@@ -93,7 +94,8 @@ def test_full_queue_refuses_at_once(h: Harness) -> None:
 
 def test_cancelled_waiter_drops_its_queued_job(h: Harness) -> None:
     async def go() -> None:
-        busy = [asyncio.ensure_future(h.pool.run(("busy", i), worker.sleep_job, 0.4)) for i in range(2)]
+        slots = h.pool.slots
+        busy = [asyncio.ensure_future(h.pool.run(("busy", i), worker.sleep_job, 0.4)) for i in range(slots)]
         await asyncio.sleep(0.05)
         queued = asyncio.ensure_future(h.pool.run("dropme", worker.sleep_job, 0.4))
         shared_a = asyncio.ensure_future(h.pool.run("shared", worker.sleep_job, 0.1))

@@ -1,0 +1,92 @@
+# The same deployment on Docker Swarm (multi-host): `docker stack deploy`.
+#
+#   docker swarm init --advertise-addr <this host>
+#   docker stack deploy --resolve-image never -c docker/stack.yaml worldgen
+#   docker service scale worldgen_worldgen=6
+#   docker stack rm worldgen
+#
+# Every service uses endpoint_mode: dnsrr (DNS round robin, no virtual IP): swarm's VIP load
+# balancing and its ingress routing mesh need IPVS, which some kernels (this machine's) lack. nginx
+# resolves tasks.worldgen on Docker's DNS (127.0.0.11) every 5 s and spreads requests over the
+# tasks, so tasks that are added, moved or replaced are picked up without a reload. nginx's port is
+# published in mode: host on the nodes that run it (swarm cannot bind it to one address: firewall
+# it, or put a load balancer / CDN in front). On several hosts the images must come from a registry
+# every node can pull from (set WORLDGEN_IMAGE, NGINX_IMAGE, REDIS_IMAGE).
+version: "3.8"
+
+services:
+  worldgen:
+    image: ${WORLDGEN_IMAGE:-voxel-worldgen:latest}
+    environment:
+      WORLDGEN_REDIS_URL: redis://redis:6379/0
+      WORLDGEN_WORKERS: "1"
+      WORLDGEN_CACHE_BYTES: "268435456"
+      WORLDGEN_LOG_LEVEL: warning
+    read_only: true
+    volumes:
+      - type: tmpfs
+        target: /tmp
+        tmpfs:
+          size: 268435456
+    cap_drop: [ALL]
+    networks: [backend]
+    deploy:
+      replicas: 2
+      endpoint_mode: dnsrr
+      restart_policy:
+        condition: any
+        delay: 1s
+      update_config:
+        parallelism: 1
+        order: start-first
+      resources:
+        limits:
+          cpus: "1.0"
+          memory: 1g
+
+  redis:
+    image: ${REDIS_IMAGE:-voxel-worldgen-redis:latest}
+    read_only: true
+    volumes:
+      - type: tmpfs
+        target: /tmp
+        tmpfs:
+          size: 16777216
+    cap_drop: [ALL]
+    networks: [backend]
+    deploy:
+      replicas: 1
+      endpoint_mode: dnsrr
+      resources:
+        limits:
+          memory: 768m
+
+  nginx:
+    image: ${NGINX_IMAGE:-voxel-worldgen-nginx:latest}
+    ports:
+      - target: 8080
+        published: ${WORLDGEN_HTTP_PORT:-8080}
+        protocol: tcp
+        mode: host
+    configs:
+      - source: nginx_conf
+        target: /etc/nginx/nginx.conf
+    read_only: true
+    volumes:
+      - type: tmpfs   # pid, temp files and the proxy cache (max_size 2g)
+        target: /tmp
+        tmpfs:
+          size: 2306867200
+    cap_drop: [ALL]
+    networks: [backend]
+    deploy:
+      replicas: 1
+      endpoint_mode: dnsrr
+
+configs:
+  nginx_conf:
+    file: ./nginx.conf
+
+networks:
+  backend:
+    driver: overlay

@@ -331,8 +331,11 @@ class FrameStreamResponse(StreamingResponse):
         async def timed_send(message: Message) -> None:
             # A client that stops reading blocks the send once the socket buffers are full; past
             # the timeout it loses the stream (a slowloris reader cannot hold a slot for ever).
+            # asyncio.timeout, not wait_for: wait_for can swallow a cancellation that races with the
+            # send completing, and then the stream would go on building for a gone client.
             try:
-                await asyncio.wait_for(send(message), self._send_timeout)
+                async with asyncio.timeout(self._send_timeout):
+                    await send(message)
             except TimeoutError:
                 raise SlowClient(f"a write blocked for {self._send_timeout:g} s") from None
 
@@ -341,8 +344,13 @@ class FrameStreamResponse(StreamingResponse):
         try:
             await asyncio.wait({streaming, listening}, return_when=asyncio.FIRST_COMPLETED)
         finally:
-            streaming.cancel()
             listening.cancel()
+            # Insist: a cancellation can be absorbed by library code that catches it, and this
+            # task must not outlive the response (it would build the rest of the region).
+            while not streaming.done():
+                streaming.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await asyncio.wait({streaming}, timeout=0.1)
             with contextlib.suppress(asyncio.CancelledError):
                 await asyncio.gather(streaming, listening, return_exceptions=True)
             aclose = getattr(self.body_iterator, "aclose", None)

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 
 import httpx
@@ -238,3 +239,35 @@ def test_a_client_that_stops_reading_loses_its_stream() -> None:
             assert r.status_code == 200
         finally:
             sock.close()
+
+
+def test_a_greedy_client_does_not_starve_another() -> None:
+    """One address opens as many huge streams as it may; each holds at most stream_window builds, so
+    another client's cold chunk waits behind at most (streams x window) jobs, not the whole queue.
+    The second client connects from 127.0.0.2 (all of 127/8 is loopback on Linux)."""
+    delay, window, streams = 0.1, 4, 4
+    with start_server(build_delay=delay, stream_window=window, max_streams_per_client=streams) as srv:
+        # Distinct regions: identical chunks would share one job (single-flight).
+        path = "/v1/worlds/greedy/stream?cx={}&cy=0&cz=0&radius=8"
+        held = [open_raw_stream(srv.url, path.format(100 * i)) for i in range(streams)]
+        try:
+            assert wait_until(lambda: metric(srv.url, "worldgen_queue_depth") >= streams * window - 4, 5)
+            assert httpx.get(srv.url + path.format(-100), timeout=10).status_code == 429  # this address is full
+            other = httpx.Client(transport=httpx.HTTPTransport(local_address="127.0.0.2"), timeout=30)
+            with other:
+                t0 = time.monotonic()
+                r = other.get(srv.url + "/v1/worlds/greedy/chunks/50/0/50/mesh")
+                waited = time.monotonic() - t0
+                assert r.status_code == 200
+                # Behind at most streams * window = 16 jobs on 2 workers: ~0.9 s; the whole queue
+                # (64 jobs) would be ~3.3 s.
+                assert waited < (streams * window / srv.settings.workers + 1) * delay + 1.0, waited
+                r = other.get(srv.url + "/v1/worlds/greedy/stream?cx=9&cy=0&cz=9&radius=0")
+                assert r.status_code == 200 and len(stream_coords(r.content)) == 1
+        finally:
+            for sock, _ in held:
+                sock.close()
+        # Every greedy stream ends with its connection, blocked writer or not (this once caught a
+        # cancellation swallowed by asyncio.wait_for: a stream kept building for a gone client).
+        assert wait_until(lambda: metric(srv.url, "worldgen_streams_open", 'protocol="http"') == 0, 2)
+        assert wait_until(lambda: _pool_idle(srv.url), 1.0)

@@ -213,7 +213,8 @@ class WsSession:
         try:
             while True:
                 try:
-                    message = await asyncio.wait_for(self.ws.receive(), self.settings.ws_idle_timeout)
+                    async with asyncio.timeout(self.settings.ws_idle_timeout):
+                        message = await self.ws.receive()
                 except TimeoutError:
                     raise ProtocolError(
                         Close.IDLE,
@@ -315,9 +316,12 @@ class WsSession:
     async def _send(self, message: str | bytes) -> None:
         # A client that acks but does not read fills the socket buffers; past the timeout it is dropped.
         timeout = self.settings.stream_send_timeout
-        send = self.ws.send_bytes(message) if isinstance(message, bytes) else self.ws.send_text(message)
         try:
-            await asyncio.wait_for(send, timeout)
+            async with asyncio.timeout(timeout):  # not wait_for: it can swallow a cancellation
+                if isinstance(message, bytes):
+                    await self.ws.send_bytes(message)
+                else:
+                    await self.ws.send_text(message)
         except TimeoutError:
             raise SlowClient(f"a write blocked for {timeout:g} s") from None
 
@@ -359,7 +363,8 @@ class WsSession:
             self.start_builds()
             await self.flush()
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self.wake.wait(), timeout)
+                async with asyncio.timeout(timeout):
+                    await self.wake.wait()
 
     def close(self) -> None:
         self.builder.cancel_all()

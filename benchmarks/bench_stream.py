@@ -5,7 +5,8 @@ Starts a real uvicorn on 127.0.0.1 with a real pool (the test fixture's ``start_
 * cold: ``--cold`` streams of radius 6 around distinct centres (nothing cached);
 * warm: ``--warm`` repeats of one stream whose chunks are all cached;
 * ws: the warm region over the WebSocket with window 8 and 64 (acking every frame), with and without
-  permessage-deflate (the client offers it or not; uvicorn accepts it unless configured otherwise).
+  the client offering permessage-deflate or not (the server accepts it only with
+  WORLDGEN_WS_PER_MESSAGE_DEFLATE=1; off by default).
 
 Run: ``NUMBA_CACHE_DIR=.numba_cache .venv/bin/python benchmarks/bench_stream.py``
 """
@@ -77,7 +78,7 @@ def main() -> None:
                     elif json.loads(msg)["type"] == "complete":
                         break
                 dt = time.perf_counter() - t0
-            label = f"window {window}, {compression or 'no'} compression"
+            label = f"window {window}, client {'offers' if compression else 'does not offer'} deflate"
             print(f"  ws warm, {label}: {frames} frames in {dt * 1e3:.0f} ms ({frames / dt:.0f} frames/s)")
 
 

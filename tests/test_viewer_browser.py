@@ -59,12 +59,17 @@ def browser() -> Iterator[Any]:
         ctx.close()
 
 
-def open_viewer(browser: Any, server: RunningServer, **params: Any) -> Any:
+@pytest.fixture(scope="module")
+def base_url(server: RunningServer) -> str:  # noqa: F811
+    return server.url
+
+
+def open_viewer(browser: Any, base_url: str, **params: Any) -> Any:
     """Open /viewer with ``params`` (panel hidden) and wait until the plan is drawn."""
     page = browser.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(f"{server.url}/viewer?{urlencode({'seed': SEED, 'panel': 0, **params})}")
+    page.goto(f"{base_url}/viewer?{urlencode({'seed': SEED, 'panel': 0, **params})}")
     page.wait_for_function("window.viewerState && window.viewerState.ready", timeout=90_000)
     assert not errors, errors
     state = page.evaluate("window.viewerState.errors")
@@ -79,8 +84,8 @@ def screenshot(page: Any, name: str) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.int32)
 
 
-def test_viewer_streams_and_draws_terrain(browser: Any, server: RunningServer) -> None:
-    page = open_viewer(browser, server, x=-20, y=45, z=40, yaw=20, pitch=-25, radius=2, vradius=1)
+def test_viewer_streams_and_draws_terrain(browser: Any, base_url: str) -> None:
+    page = open_viewer(browser, base_url, x=-20, y=45, z=40, yaw=20, pitch=-25, radius=2, vradius=1)
     try:
         state = page.evaluate("({...window.viewerState, project: null})")
         assert state["chunksDrawn"] >= 8, state
@@ -100,8 +105,8 @@ def test_viewer_streams_and_draws_terrain(browser: Any, server: RunningServer) -
         page.close()
 
 
-def test_viewer_drops_chunks_that_leave_the_range_when_the_camera_moves(browser: Any, server: RunningServer) -> None:
-    page = open_viewer(browser, server, x=16, y=30, z=16, yaw=0, pitch=-30, radius=1, vradius=1)
+def test_viewer_drops_chunks_that_leave_the_range_when_the_camera_moves(browser: Any, base_url: str) -> None:
+    page = open_viewer(browser, base_url, x=16, y=30, z=16, yaw=0, pitch=-30, radius=1, vradius=1)
     try:
         before = page.evaluate("window.viewerState.chunkKeys()")
         assert "1,0,0" in before and "-1,0,0" in before
@@ -126,7 +131,10 @@ class AoScene:
     visible from a camera straight above the dark point (checked voxel by voxel along each ray)."""
 
     dark: tuple[float, float, float]
-    dark_bilinear: dict[str, float]  # AO brightness at the dark point, by mode ("4", "3")
+    dark_bilinear: dict[str, float]  # AO brightness at the dark point, by mode ("4", "3", "off")
+    centre: tuple[float, float, float]  # the dark quad's centre: bilinear there is the mean of the 4 corners,
+    centre_bilinear: dict[str, float]  # which no per-triangle (vertex colour) interpolation gives
+    centre_per_triangle: float  # what it would give with ao=4
     lit: tuple[float, float, float]
     camera: tuple[float, float, float]
     color: tuple[int, int, int]
@@ -135,6 +143,14 @@ class AoScene:
 def _bilinear(packed: int, s: float, t: float) -> float:
     b = [AO_CURVE[(packed >> (2 * i)) & 3] for i in range(4)]
     return (b[0] * (1 - s) + b[1] * s) * (1 - t) + (b[3] * (1 - s) + b[2] * s) * t
+
+
+def _per_triangle_centre(packed: int) -> float:
+    """What vertex-colour (per-triangle) interpolation gives at the quad centre: the mean of the two
+    corners on the diagonal the index buffer splits along (docs/wire-format.md)."""
+    a = [(packed >> (2 * i)) & 3 for i in range(4)]
+    i, j = (0, 2) if a[0] + a[2] > a[1] + a[3] else (1, 3)
+    return (AO_CURVE[a[i]] + AO_CURVE[a[j]]) / 2
 
 
 def _corner_st(corner: int, inset: float) -> tuple[float, float]:
@@ -176,10 +192,16 @@ def find_ao_scene(url: str) -> AoScene:
             xyz = np.stack([f["x"], f["y"], f["z"]], axis=1).reshape(n, 4, 3).astype(float)
             top = np.flatnonzero((face == 2) & np.isin(block, list(opaque)))
             lit = [q for q in top if packed[q] == 0xFF]
-            for q in top:
+
+            # quads with an occluded corner where per-triangle interpolation would be visibly wrong at
+            # the centre, the most discriminating first
+            def diagonal_error(q: int, packed: np.ndarray = packed) -> float:
+                return abs(_per_triangle_centre(int(packed[q])) - _bilinear(int(packed[q]), 0.5, 0.5))
+
+            candidates = [q for q in top if min((int(packed[q]) >> (2 * i)) & 3 for i in range(4)) <= 1]
+            candidates = sorted((q for q in candidates if diagonal_error(q) >= 0.03), key=diagonal_error, reverse=True)
+            for q in candidates:
                 levels = [(int(packed[q]) >> (2 * i)) & 3 for i in range(4)]
-                if min(levels) > 1 or sum(lv == 3 for lv in levels) < 2:
-                    continue
                 corner = levels.index(min(levels))
                 s, t = _corner_st(corner, 0.15)
                 c0, c1, c3 = xyz[q, 0], xyz[q, 1], xyz[q, 3]
@@ -194,10 +216,16 @@ def find_ao_scene(url: str) -> AoScene:
                         continue
                     # the same quad in the ao=3 mesh: same order of faces for the same voxels
                     assert f3["face"][4 * q] == 2 and (f3["x"][4 * q], f3["z"][4 * q]) == (f["x"][4 * q], f["z"][4 * q])
-                    p3 = int(f3["ao_packed"][4 * q])
+                    p3, p4 = int(f3["ao_packed"][4 * q]), int(packed[q])
+                    mid = origin + xyz[q].mean(axis=0)
+                    if not clear(mid, camera):
+                        continue
                     return AoScene(
                         dark=tuple(dark), lit=tuple(centre), camera=tuple(camera),
-                        dark_bilinear={"4": _bilinear(int(packed[q]), s, t), "3": _bilinear(p3, s, t), "off": 1.0},
+                        dark_bilinear={"4": _bilinear(p4, s, t), "3": _bilinear(p3, s, t), "off": 1.0},
+                        centre=tuple(mid),
+                        centre_bilinear={"4": _bilinear(p4, 0.5, 0.5), "3": _bilinear(p3, 0.5, 0.5), "off": 1.0},
+                        centre_per_triangle=_per_triangle_centre(p4),
                         color=colors[int(block[q])],
                     )  # fmt: skip
     raise AssertionError("no AO scene found near the origin of seed 'hello'")
@@ -211,36 +239,44 @@ def sample(img: np.ndarray, page: Any, point: tuple[float, float, float]) -> np.
     return np.asarray(img[i - 1 : i + 2, j - 1 : j + 2].reshape(-1, 3).mean(axis=0))
 
 
-@pytest.mark.parametrize("layouts", [("compact", "standard")])
-def test_ao_darkens_an_occluded_corner_and_off_removes_it(
-    browser: Any, server: RunningServer, layouts: tuple[str, ...]
-) -> None:
-    scene = find_ao_scene(server.url)
+def test_ao_darkens_an_occluded_corner_and_off_removes_it(browser: Any, base_url: str) -> None:
+    scene = find_ao_scene(base_url)
     cam = scene.camera
     view = {"x": cam[0], "y": cam[1], "z": cam[2], "yaw": 0, "pitch": -89.9, "radius": 1, "vradius": 1}
     color = np.array(scene.color, float)
-    results: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
-    runs = [("4", "compact"), ("off", "compact"), ("3", "compact"), *((("4", lay) for lay in layouts[1:]))]
-    for ao, layout in runs:
-        page = open_viewer(browser, server, **view, ao=ao, layout=layout)
+    results: dict[tuple[str, str, str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    runs = [("4", "compact", "culled"), ("off", "compact", "culled"), ("3", "compact", "culled"),
+            ("4", "standard", "culled"), ("4", "compact", "greedy")]  # fmt: skip
+    for ao, layout, mesher in runs:
+        page = open_viewer(browser, base_url, **view, ao=ao, layout=layout, mesher=mesher)
         try:
-            img = screenshot(page, f"viewer-ao-{ao}-{layout}")
+            img = screenshot(page, f"viewer-ao-{ao}-{layout}-{mesher}")
             dark, lit = sample(img, page, scene.dark), sample(img, page, scene.lit)
+            mid = sample(img, page, scene.centre)
         finally:
             page.close()
-        results[ao, layout] = dark, lit
+        results[ao, layout, mesher] = dark, lit, mid
         expected = color * scene.dark_bilinear[ao]
-        print(f"ao={ao} {layout}: dark {dark.round(1)} (expected {expected.round(1)}), lit {lit.round(1)} ({color})")
+        print(f"ao={ao} {layout} {mesher}: dark {dark.round(1)} (expected {expected.round(1)}), lit {lit} ({color})")
         # the lit face shows the block colour exactly: top light 1.0, AO 1.0, no fog this close
-        assert np.abs(lit - color).max() <= 3, (ao, layout, lit, color)
-        # the dark point shows the documented curve, interpolated bilinearly
-        assert np.abs(dark - expected).max() <= 8, (ao, layout, dark, expected)
-    dark4, lit4 = results["4", "compact"]
-    dark_off, lit_off = results["off", "compact"]
-    dark3, _ = results["3", "compact"]
+        assert np.abs(lit - color).max() <= 3, (ao, layout, mesher, lit, color)
+        # the dark point shows the documented curve, interpolated bilinearly over the quad (per cell)
+        assert np.abs(dark - expected).max() <= 8, (ao, layout, mesher, dark, expected)
+        expected_mid = color * scene.centre_bilinear[ao]
+        print(
+            f"    quad centre {mid.round(1)} (bilinear {expected_mid.round(1)}, per triangle would be "
+            f"{(color * scene.centre_per_triangle).round(1)} with ao=4)"
+        )
+        assert np.abs(mid - expected_mid).max() <= 3, (ao, layout, mesher, mid, expected_mid)
+    dark4, lit4, _ = results["4", "compact", "culled"]
+    dark_off, lit_off, _ = results["off", "compact", "culled"]
     assert dark4.sum() < 0.85 * lit4.sum()  # AO visibly darkens the corner
     assert np.abs(dark_off - lit_off).max() <= 3  # and turning it off removes the difference
+    # no diagonal artefact: the centre is the bilinear mean, not what the two triangles would give
+    mid4 = results["4", "compact", "culled"][2]
+    assert np.abs(mid4 - color * scene.centre_per_triangle).max() > 4, (mid4, scene.centre_per_triangle)
     if scene.dark_bilinear["3"] != scene.dark_bilinear["4"]:
-        assert dark3.sum() != dark4.sum()
-    for layout in layouts[1:]:  # the standard layout (float16 UV.w) draws the same pixels as compact
-        assert np.abs(results["4", layout][0] - dark4).max() <= 2
+        assert np.abs(results["3", "compact", "culled"][0] - dark4).max() > 3
+    # the standard layout (float16 UV.w cast back to int) and greedy quads draw the same pixels
+    for key in (("4", "standard", "culled"), ("4", "compact", "greedy")):
+        assert np.abs(results[key][0] - dark4).max() <= 2, key

@@ -1,0 +1,73 @@
+"""/viewer serves the packaged static page over real HTTP: redirect keeps the query, JavaScript MIME
+types (module scripts and the module worker need them), no path escapes the folder, and the vendored
+three.js is the version viewer/package-lock.json pins."""
+
+from __future__ import annotations
+
+import http.client
+import json
+import re
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import httpx
+import pytest
+from server_fixtures import RunningServer, server  # noqa: F401  (pytest fixture)
+
+from server.routes.viewer import VIEWER_DIR
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def raw_get(url: str, path: str) -> int:
+    """GET with the path sent byte for byte (httpx would normalise the dot segments)."""
+    parts = urlsplit(url)
+    conn = http.client.HTTPConnection(parts.hostname or "127.0.0.1", parts.port, timeout=10)
+    try:
+        conn.request("GET", path)
+        return conn.getresponse().status
+    finally:
+        conn.close()
+
+
+def test_viewer_redirects_and_serves_the_page(server: RunningServer) -> None:  # noqa: F811
+    r = httpx.get(server.url + "/viewer?seed=abc&radius=2", follow_redirects=False)
+    assert r.status_code == 307
+    assert r.headers["location"].endswith("/viewer/?seed=abc&radius=2")
+    page = httpx.get(server.url + "/viewer/")
+    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    assert '<script type="module" src="main.js">' in page.text
+    for name in ("main.js", "decoder.js", "wire.js", "shader.js", "vendor/three.module.js", "vendor/three.core.js"):
+        r = httpx.get(f"{server.url}/viewer/{name}")
+        assert r.status_code == 200, name
+        assert "javascript" in r.headers["content-type"], (name, r.headers["content-type"])
+    paths = httpx.get(server.url + "/openapi.json").json()["paths"]
+    assert not any(p.startswith("/viewer") for p in paths)
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/viewer/../routes/viewer.py",
+        "/viewer/%2e%2e/routes/viewer.py",
+        "/viewer/..%2f..%2fapp.py",
+        "/viewer/%2e%2e%2f%2e%2e%2fapp.py",
+        "/viewer//etc/passwd",
+        "/viewer/vendor/../../app.py",
+        "/viewer/missing.js",
+    ],
+)
+def test_viewer_static_files_cannot_escape_their_folder(server: RunningServer, path: str) -> None:  # noqa: F811
+    assert raw_get(server.url, path) == 404
+
+
+def test_vendored_three_is_the_pinned_version() -> None:
+    lock = json.loads((ROOT / "viewer" / "package-lock.json").read_text())
+    pinned = lock["packages"]["node_modules/three"]["version"]
+    package = json.loads((ROOT / "viewer" / "package.json").read_text())
+    assert package["dependencies"]["three"] == pinned  # exact pin, no range
+    vendor = VIEWER_DIR / "vendor"
+    assert (vendor / "VERSION").read_text().strip() == pinned
+    revision = re.search(r"const REVISION = '(\d+)'", (vendor / "three.core.js").read_text())
+    assert revision is not None and revision.group(1) == pinned.split(".")[1]
+    assert "from './three.core.js'" in (vendor / "three.module.js").read_text()[:20_000]

@@ -4,8 +4,8 @@ Starts a real uvicorn on 127.0.0.1 with a real pool (the test fixture's ``start_
 
 * cold: ``--cold`` streams of radius 6 around distinct centres (nothing cached);
 * warm: ``--warm`` repeats of one stream whose chunks are all cached;
-* ws: the warm region over the WebSocket with window 8 and 64 (acking every frame), with and without
-  the client offering permessage-deflate or not (the server accepts it only with
+* ws: the warm region over the WebSocket with window 8 and 64 (acking every frame), with the
+  client offering permessage-deflate and without (the server accepts it only with
   WORLDGEN_WS_PER_MESSAGE_DEFLATE=1; off by default).
 
 Run: ``NUMBA_CACHE_DIR=.numba_cache .venv/bin/python benchmarks/bench_stream.py``

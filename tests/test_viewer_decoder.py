@@ -27,9 +27,7 @@ pytestmark = pytest.mark.skipif(NODE is None, reason="node is not installed (scr
 
 def run_node(files: list[Path]) -> dict[str, Any]:
     assert NODE is not None
-    out = subprocess.run(
-        [NODE, str(SCRIPT), *map(str, files)], capture_output=True, check=True, timeout=60, text=True
-    )
+    out = subprocess.run([NODE, str(SCRIPT), *map(str, files)], capture_output=True, check=True, timeout=60, text=True)
     result: dict[str, Any] = json.loads(out.stdout)
     return result
 

@@ -1,6 +1,7 @@
 """Mesher and wire-format benchmark: microseconds per 32^3 chunk, one core, warm.
 
-    NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_mesh.py [--runs 9] [--reps 20] [--json out.json]
+    NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_mesh.py [--runs 9] [--reps 20] [--stat median|min]
+        [--json out.json]
 
 Chunks: the fixed set of ``chunk_set.py`` (World("hello")) plus the 3D checkerboard worst case. Each
 time is the median over ``--runs`` runs of the mean of ``--reps`` back-to-back calls, after a warm-up
@@ -48,6 +49,9 @@ def checkerboard() -> np.ndarray:
     return np.where((i + j + k) % 2 == 0, 1, 0).astype(np.uint8)
 
 
+STAT: Callable[[list[float]], float] = statistics.median
+
+
 def timed(fn: Callable[[], object], runs: int, reps: int) -> float:
     samples = []
     for _ in range(runs):
@@ -55,7 +59,7 @@ def timed(fn: Callable[[], object], runs: int, reps: int) -> float:
         for _ in range(reps):
             fn()
         samples.append((time.perf_counter() - t0) / reps * 1e6)
-    return statistics.median(samples)
+    return STAT(samples)
 
 
 def sizes(data: bytes, zc: zstandard.ZstdCompressor) -> tuple[int, int, int]:
@@ -66,9 +70,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=9)
     ap.add_argument("--reps", type=int, default=20)
+    ap.add_argument("--stat", choices=("median", "min"), default="median")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     runs, reps = args.runs, args.reps
+    global STAT
+    STAT = statistics.median if args.stat == "median" else min
     world = World(SEED)
     zc = zstandard.ZstdCompressor(level=3)
     chunks: dict[str, tuple[tuple[int, int, int], np.ndarray]] = {
@@ -141,8 +148,9 @@ def main() -> None:
     for k, v in summary.items():
         print(f"{k:40} {v:10.1f}")
     print("targets: ~2.5k-face surface chunk mesh+enc <= 50 us; checkerboard <= 1500 us; pipeline >= 2000/s")
+    print(f"({args.stat} of {runs} runs x {reps} reps; load average {os.getloadavg()[0]:.2f} at the end)")
     if args.json:
-        args.json.write_text(json.dumps({"rows": rows, "summary": summary}, indent=2))
+        args.json.write_text(json.dumps({"rows": rows, "summary": summary, "stat": args.stat}, indent=2))
 
 
 if __name__ == "__main__":

@@ -179,3 +179,16 @@ def test_apron_faces_are_not_meshed_but_apron_hides_and_occludes() -> None:
     v[1, 5, 5] = Block.STONE  # its interior neighbour: the face towards the apron is hidden
     m = mesh_chunk(v)
     assert len(m.opaque) == 5 and Face.NEG_X not in m.opaque.face.tolist()
+
+
+@pytest.mark.parametrize("block", [Block.AIR, Block.STONE, Block.WATER, Block.ICE, Block.OAK_LEAVES, 200])
+def test_uniform_chunks(block: int) -> None:
+    from worldgen import meshing
+
+    v = np.full((34, 34, 34), block, np.uint8)
+    m = mesh_chunk(v)
+    expected = 6 * 32**3 if block == Block.OAK_LEAVES else 0  # only cutout blocks show faces inside
+    assert m.quad_count == expected
+    # The uniform shortcut agrees with the kernel itself.
+    kernel = meshing._culled_kernel(v, meshing._CLASSES, meshing._LANES, meshing._TGROUP, meshing._AO_LUT[0])
+    assert sum(len(q) for q in kernel) == expected

@@ -557,6 +557,11 @@ class ChunkMesh:
         return len(self.opaque) + len(self.cutout) + len(self.translucent)
 
 
+_NO_QUADS = np.zeros((0, 8), np.uint8)
+_NO_QUADS.setflags(write=False)
+_EMPTY_SUB = SubMesh(_NO_QUADS)
+
+
 def check_mesh_options(ao: object, mesher: object) -> None:
     """Raise :class:`OptionError` naming ``"ao"`` or ``"mesher"`` unless both are valid.
 
@@ -588,6 +593,12 @@ def mesh_chunk(padded: npt.NDArray[np.uint8], *, ao: int = 4, mesher: str = "cul
     ``"padded"``, ``"ao"`` or ``"mesher"``.
     """
     vox = _check_options(padded, ao, mesher)
+    flat = vox.reshape(-1)
+    b0 = flat[0]
+    # Sky and solid rock: a uniform chunk of a non-cutout block shows no face. Checking the last voxel
+    # first makes the test nearly free for every other chunk.
+    if b0 == flat[-1] and _CLASSES[b0] != 2 and bool((flat == b0).all()):
+        return ChunkMesh(_EMPTY_SUB, _EMPTY_SUB, _EMPTY_SUB, int(ao), str(mesher))
     lut = _AO_LUT[0 if ao == 4 else 1]
     subs = _culled_kernel(vox, _CLASSES, _LANES, _TGROUP, lut)
     if mesher == "greedy":

@@ -381,6 +381,13 @@ def fill_terrain(
     solid = np.ones((ny + 1, n), dtype=np.bool_)
     top_land = np.empty(n, dtype=np.int64)
     top_sea = np.empty(n, dtype=np.int64)
+    colz = np.zeros((3, nly, n))
+    zlo = np.zeros(nlz, dtype=np.int64)
+    zhi = np.zeros(nlz, dtype=np.int64)
+    for z in range(n - 1, -1, -1):
+        zlo[jz_of[z]] = z
+    for z in range(n):
+        zhi[jz_of[z]] = z + 1
     seg_cheese = np.zeros((nly, n), dtype=np.bool_)
     seg_spag = np.zeros((nly, n), dtype=np.bool_)
     c0s = np.zeros((nly, n))
@@ -499,29 +506,8 @@ def fill_terrain(
                         out[x, y, z] = Block.STONE
             top_land[z] = oy - 1  # no carvable voxel
             top_sea[z] = oy - 1
-            for iy in range(nly):
-                seg_cheese[iy, z] = False
-                seg_spag[iy, z] = False
             if not (oy < cave_lim and oy + ny > CAVE_FLOOR):
                 continue
-            # Caves: a voxel is carved when cheese > threshold or both spaghetti fields are near 0.
-            # Values are linear in y between lattice rows, so a whole segment is skipped when its end
-            # values rule both out; voxels that remain are tested exactly as one by one. Segments
-            # with no voxel in (CAVE_FLOOR, h - crust) are never looked at, nor are their rows.
-            s0 = nly
-            s1 = 0
-            for iy in range(nly - 1):
-                ya = max(ly0 + LATTICE_Y * iy, oy)
-                yb = min(ly0 + LATTICE_Y * (iy + 1), seg_top)
-                if ya < yb and ya < cave_lim and yb - 1 > CAVE_FLOOR:
-                    s0 = min(s0, iy)
-                    s1 = iy + 1
-            if s0 >= s1:
-                continue
-            for k in range(3):
-                for iy in range(s0, s1 + 1):
-                    v0 = row[k, iy, j]
-                    col[k, iy] = v0 + fz * (row[k, iy, j + 1] - v0)
             # Below sea level a cave must also stay under the lowest possible surface of the four
             # neighbouring columns, so no cave voxel ever touches sea water sideways.
             low = h - a
@@ -531,31 +517,58 @@ def fill_terrain(
             sea_cave_top = low - crust
             top_land[z] = cave_top
             top_sea[z] = min(cave_top, int(np.ceil(sea_cave_top)) - 1)  # and wy < sea_cave_top
-            for iy in range(s0, s1):
-                c0 = col[0, iy]
-                c1 = col[0, iy + 1]
-                sa0 = col[1, iy]
-                sa1 = col[1, iy + 1]
-                sb0 = col[2, iy]
-                sb1 = col[2, iy + 1]
-                seg_cheese[iy, z] = max(c0, c1) > CHEESE_THRESHOLD - eps
-                seg_spag[iy, z] = not ((sa0 > wlim and sa1 > wlim) or (sa0 < -wlim and sa1 < -wlim)) and not (
+        # Caves: a voxel is carved when cheese > threshold or both spaghetti fields are near 0.
+        # Values are linear in y between lattice rows, so a whole segment is skipped when its end
+        # values rule both out; voxels that remain are tested exactly as one by one. The whole slab
+        # is done at once, all columns z together (contiguous in memory, no branches): a voxel
+        # (y, z) is a candidate when CAVE_FLOOR < wy <= its column's last carvable y (the
+        # sea-level bound below sea level) and solid. Segment tests and lerps of a column are
+        # computed for every segment that holds a candidate of some column; those of a segment
+        # without candidates of its own column are never used.
+        xtop = oy - 1
+        for z in range(n):
+            xtop = max(xtop, top_land[z])
+        seg_lo = nly
+        seg_hi = -1
+        for iy in range(nly - 1):
+            ya = max(ly0 + LATTICE_Y * iy, oy, CAVE_FLOOR + 1)
+            yb = min(ly0 + LATTICE_Y * (iy + 1), seg_top)
+            if ya < yb and ya <= xtop:
+                seg_lo = min(seg_lo, iy)
+                seg_hi = iy
+        if seg_hi < 0:
+            continue
+        # the cave fields at every column of the slab, rows seg_lo..seg_hi + 1, lerped in z by
+        # lattice cell (the columns zlo[jb] <= z < zhi[jb] lie between lattice lines jb, jb + 1)
+        for k in range(3):
+            for r in range(seg_lo, seg_hi + 2):
+                for jb in range(nlz - 1):
+                    v0 = row[k, r, jb]
+                    dv = row[k, r, jb + 1] - v0
+                    for z in range(zlo[jb], zhi[jb]):
+                        colz[k, r, z] = v0 + fz_of[z] * dv
+        for iy in range(seg_lo, seg_hi + 1):
+            any_seg = False
+            for z in range(n):
+                c0 = colz[0, iy, z]
+                c1 = colz[0, iy + 1, z]
+                sa0 = colz[1, iy, z]
+                sa1 = colz[1, iy + 1, z]
+                sb0 = colz[2, iy, z]
+                sb1 = colz[2, iy + 1, z]
+                ch = max(c0, c1) > CHEESE_THRESHOLD - eps
+                sp = not ((sa0 > wlim and sa1 > wlim) or (sa0 < -wlim and sa1 < -wlim)) and not (
                     (sb0 > wlim and sb1 > wlim) or (sb0 < -wlim and sb1 < -wlim)
                 )
+                seg_cheese[iy, z] = ch
+                seg_spag[iy, z] = sp
+                any_seg |= ch | sp
                 c0s[iy, z] = c0
                 dcs[iy, z] = c1 - c0
                 a0s[iy, z] = sa0
                 das[iy, z] = sa1 - sa0
                 b0s[iy, z] = sb0
                 dbs[iy, z] = sb1 - sb0
-        # Carve the slab, segment by segment and y by y, all columns z at once (contiguous in
-        # memory, no branches). A voxel (y, z) is a candidate when CAVE_FLOOR < wy <= its column's
-        # last carvable y (the sea-level bound below sea level) and solid; a column whose segment is
-        # out of its range has both tests False.
-        for iy in range(nly - 1):
-            any_seg = False
-            for z in range(n):
-                any_seg |= seg_cheese[iy, z] | seg_spag[iy, z]
             if not any_seg:
                 continue
             ly = ly0 + LATTICE_Y * iy

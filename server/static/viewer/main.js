@@ -160,7 +160,7 @@ worker.onmessage = (ev) => {
 };
 
 // ---- WebSocket -----------------------------------------------------------------------------------
-let ws = null, sent = null, seq = 0, wsGeneration = 0;
+let ws = null, sent = null, seq = 0, wsGeneration = 0, lastSend = 0;
 
 function centreChunk() {
   const c = [Math.floor(camera.position.x / CHUNK), Math.floor(camera.position.y / CHUNK), Math.floor(camera.position.z / CHUNK)];
@@ -189,6 +189,7 @@ function sendPosition(force = false) {
     layout: cfg.layout, ao: serverAo, mesher: cfg.mesher, window: cfg.window, seq };
   if (dir.some((v) => v !== 0)) msg.dir = dir;
   ws.send(JSON.stringify(msg));
+  lastSend = performance.now();
 }
 
 function connect() {
@@ -197,11 +198,17 @@ function connect() {
   ws = new WebSocket(`${proto}://${location.host}/v1/worlds/${encodeURIComponent(cfg.seed)}/ws`);
   ws.binaryType = "arraybuffer";
   ws.onopen = () => { state.wsOpen = true; sent = null; sendPosition(true); };
+  // the server closes a WebSocket that sends nothing for ws_idle_timeout (60 s): ping while idle
+  const keepAlive = setInterval(() => {
+    if (generation !== wsGeneration || ws.readyState > WebSocket.OPEN) clearInterval(keepAlive);
+    else if (ws.readyState === WebSocket.OPEN && performance.now() - lastSend > 20000) { ws.send('{"type":"ping"}'); lastSend = performance.now(); }
+  }, 5000);
   ws.onmessage = (ev) => {
     if (typeof ev.data === "string") return onText(JSON.parse(ev.data));
     state.bytesReceived += ev.data.byteLength;
     state.framesReceived++;
     ws.send('{"type":"ack","n":1}'); // received: the server may send the next frame
+    lastSend = performance.now();
     pendingDecode++;
     worker.postMessage({ id: nextId++, buffer: ev.data }, [ev.data]);
   };

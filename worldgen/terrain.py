@@ -71,7 +71,8 @@ CRUST_SEA = 10
 FEATURE_MARGIN = 3
 """Largest horizontal reach of a feature (tree crown) from its anchor column."""
 LATTICE_XZ = 8
-LATTICE_Y = 8
+LATTICE_Y_SHIFT = 3
+LATTICE_Y = 1 << LATTICE_Y_SHIFT  # 8
 DETAIL_FREQ = 1.0 / 24.0
 SNOW_LINE = 175.0  # exposed rock above ``SNOW_LINE - 40 * temperature`` gets snow
 GRASS_LINE = 120.0  # exposed mountain rock below this gets the biome's top block
@@ -268,13 +269,6 @@ def chunk_columns(
                 p[4] = pv
                 biome[x, z] = nearest_biome(BIOME_POINTS, AXIS_WEIGHTS, p)
     return computed
-
-
-@njit(cache=True)
-def _lerp_col(col: npt.NDArray[np.float64], k: int, ly0: int, wy: int) -> float:
-    iy = (wy - ly0) // LATTICE_Y
-    fy = ((wy - ly0) - iy * LATTICE_Y) * (1.0 / LATTICE_Y)
-    return float(col[k, iy] + fy * (col[k, iy + 1] - col[k, iy]))
 
 
 @njit(cache=True)
@@ -486,8 +480,11 @@ def fill_terrain(
                         solid[y, z] = True
                     elif base < -a:
                         solid[y, z] = False
-                    else:
-                        solid[y, z] = base + a * _lerp_col(col, 3, ly0, wy) > 0.0
+                    else:  # the overhang field lerped in y between lattice rows (wy - ly0 >= 0)
+                        iy = (wy - ly0) >> LATTICE_Y_SHIFT
+                        v0 = col[3, iy]
+                        v = v0 + fy_of[(wy - ly0) & (LATTICE_Y - 1)] * (col[3, iy + 1] - v0)
+                        solid[y, z] = base + a * v > 0.0
                 for y in range(ny):
                     wy = oy + y
                     if not solid[y, z]:

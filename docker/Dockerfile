@@ -34,12 +34,11 @@ COPY worldgen ./worldgen
 COPY server ./server
 RUN /opt/venv/bin/pip install -q --no-deps --no-build-isolation --no-index . \
     && rm -rf build ./*.egg-info
-# Compile every numba kernel the pool workers use (the workers' own initializer), into the image.
+# Compile every numba kernel into the image: run the service until its pool is ready, then stop it.
 ENV NUMBA_CACHE_DIR=/opt/numba-cache NUMBA_NUM_THREADS=1
 WORKDIR /
-RUN /opt/venv/bin/python -c "import multiprocessing as mp; from server import worker; \
-worker.init_worker(mp.Value('i', 0), 0.0, None)" \
-    && du -sh /opt/numba-cache
+COPY docker/warm-cache.py /tmp/warm-cache.py
+RUN /opt/venv/bin/python /tmp/warm-cache.py && rm /tmp/warm-cache.py && du -sh /opt/numba-cache
 
 # ---- runtime: the venv and the compiled kernels, nothing else ---------------------------------
 FROM ${BASE_IMAGE} AS runtime

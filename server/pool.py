@@ -1,34 +1,47 @@
-"""WorkerPool: a process pool with a bounded queue, single-flight, per-job timeouts and restarts.
+"""WorkerPool: worker processes driven from the event loop, with a bounded queue, single-flight,
+per-job timeouts and restarts.
 
 ::
 
     run(key, fn, *args)
       ├─ same key already queued or running -> wait on that job (single-flight)
-      ├─ no free worker and queue full      -> Overloaded at once (503 + Retry-After)
-      └─ new job -> pending queue (ours, FIFO) -> executor, at most ``slots`` (2 x workers) at a time
+      ├─ no free slot and queue full        -> Overloaded at once (503 + Retry-After)
+      └─ new job -> pending queue (FIFO) -> a ready worker with a free slot
 
-The queue is held here, not in ``ProcessPoolExecutor`` (which moves submitted work into its call
-queue at once, where it can no longer be cancelled): a job whose last waiter is cancelled before a
-worker takes it is simply dropped. A worker that dies breaks the executor
-(``BrokenProcessPool``); the pool is then recreated, the restart counted, and each interrupted job
-is retried once (a job that kills its worker twice fails with :class:`WorkerCrashed`).
+Each worker is a process (``spawn``) on one end of a pipe (protocol in :mod:`server.worker`). The
+event loop writes jobs to the pipe and reads results when the pipe is readable (``add_reader``):
+there are no helper threads in this process, so nothing competes with the event loop for the GIL
+(``concurrent.futures.ProcessPoolExecutor`` uses two threads per pool; under HTTP load they cost
+~1 ms of event-loop time per job on this machine and halved the cold HTTP rate).
 
-A timed-out job fails for its waiters at once; its worker finishes it in the background and the
-slot is freed only then, so the pool never holds more than ``slots`` jobs.
+Each worker holds at most ``1 + prefetch`` jobs: the one it runs and the next, so it never idles
+waiting for a busy event loop. A job still in our queue is withdrawn when its last waiter is
+cancelled (client gone, stream moved on); one handed to a worker is finished.
+
+A worker that dies (segfault, OOM kill) is replaced and the restart counted; the job it was running
+is retried once (a job that kills its worker twice fails with :class:`WorkerCrashed`) and the jobs
+waiting behind it are handed out again. A job that overruns ``job_timeout`` fails for its waiters
+with :class:`BuildTimeout` and its worker is killed and replaced, so a stuck build cannot hold a
+worker forever.
 """
 
 from __future__ import annotations
 
 import asyncio
 import collections
-import concurrent.futures
+import contextlib
+import itertools
 import logging
 import multiprocessing
 import os
+import pickle
+import struct
 import time
 from collections.abc import Callable, Hashable
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from multiprocessing.context import ForkServerContext, SpawnContext
+from multiprocessing.process import BaseProcess
 from typing import Any
 
 import worldgen.errors as wg_errors
@@ -39,8 +52,6 @@ from .errors import BuildFailed, BuildTimeout, Overloaded, WorkerCrashed
 __all__ = ["WorkerPool"]
 
 log = logging.getLogger("server.pool")
-
-_READY_TIMEOUT = 600.0
 
 
 @dataclass(eq=False)
@@ -56,6 +67,17 @@ class _Job:
     timer: asyncio.TimerHandle | None = field(default=None, repr=False)
 
 
+@dataclass(eq=False)
+class _Worker:
+    process: BaseProcess
+    conn: Connection
+    ready: bool = False
+    dead: bool = False
+    jobs: collections.OrderedDict[int, _Job] = field(default_factory=collections.OrderedDict)
+    inbuf: bytearray = field(default_factory=bytearray)
+    outbuf: bytearray = field(default_factory=bytearray)
+
+
 def _library_error(exc: worker.RemoteError) -> Exception:
     cls = getattr(wg_errors, exc.kind, None)
     if isinstance(cls, type) and issubclass(cls, wg_errors.WorldgenError) and exc.field:
@@ -64,7 +86,7 @@ def _library_error(exc: worker.RemoteError) -> Exception:
 
 
 class WorkerPool:
-    """See the module docstring. Create in the app's lifespan; call :meth:`start` then :meth:`close`."""
+    """See the module docstring. Call :meth:`start` (in the app's lifespan) and :meth:`close`."""
 
     def __init__(
         self,
@@ -81,10 +103,8 @@ class WorkerPool:
         if workers < 1:
             raise ValueError("workers must be >= 1")
         self.workers = workers
-        self.slots = workers * (1 + prefetch)
-        """Jobs handed to the executor at once: each worker has ``prefetch`` more waiting in its call
-        queue, so it starts the next job without a round trip through the busy event loop (such a
-        handed-over job can no longer be withdrawn)."""
+        self.per_worker = 1 + prefetch
+        self.slots = workers * self.per_worker
         self.queue_limit = queue_limit
         self.job_timeout = job_timeout
         self.restarts = 0
@@ -92,42 +112,53 @@ class WorkerPool:
         """Jobs created (a single-flight join or a retry does not count)."""
         self._build_delay = build_delay
         self._cache_dir = numba_cache_dir
-        self._ctx = multiprocessing.get_context(start_method)
+        self._ctx: SpawnContext | ForkServerContext = (
+            multiprocessing.get_context("forkserver")
+            if start_method == "forkserver"
+            else multiprocessing.get_context("spawn")
+        )
         self._on_restart = on_restart
         self._jobs: dict[Hashable, _Job] = {}
         self._pending: collections.OrderedDict[Hashable, _Job] = collections.OrderedDict()
-        self._running = 0
+        self._workers: list[_Worker] = []
+        self._ids = itertools.count()
         self._avg_seconds = 0.05
-        self._executor: concurrent.futures.ProcessPoolExecutor | None = None
-        self._ready_counter: Any = None
-        self._generation = 0
+        self._early_deaths = 0
         self._closed = False
+        self._started = False
         self._loop: asyncio.AbstractEventLoop | None = None
 
     # -- lifecycle ----------------------------------------------------------------------------
     async def start(self) -> None:
-        """Create the executor and start warming every worker (returns at once; see :attr:`ready`)."""
+        """Start the workers (returns at once; they warm up in the background, see :attr:`ready`)."""
         self._loop = asyncio.get_running_loop()
         # Children inherit the environment: numba must be single-threaded in them even if a main
-        # module imports numba before the initializer runs.
+        # module imports numba before serve() sets it.
         os.environ["NUMBA_NUM_THREADS"] = "1"
         if self._cache_dir:
             os.environ.setdefault("NUMBA_CACHE_DIR", self._cache_dir)
-        self._new_executor()
-
-    def _new_executor(self) -> None:
-        self._ready_counter = self._ctx.Value("i", 0)
-        self._executor = concurrent.futures.ProcessPoolExecutor(
-            max_workers=self.workers,
-            mp_context=self._ctx,
-            initializer=worker.init_worker,
-            initargs=(self._ready_counter, self._build_delay, self._cache_dir),
-        )
-        # Processes start on demand: one probe per worker, each blocking until all are initialised,
-        # makes the executor start all of them now.
+        self._started = True
         for _ in range(self.workers):
-            probe = self._executor.submit(worker.wait_ready, self.workers, _READY_TIMEOUT)
-            probe.add_done_callback(_ignore_result)
+            self._workers.append(self._spawn())
+
+    def _spawn(self) -> _Worker:
+        assert self._loop is not None
+        parent, child = self._ctx.Pipe(duplex=True)
+        process = self._ctx.Process(
+            target=worker.serve,
+            args=(child, self._build_delay, self._cache_dir),
+            name="worldgen-worker",
+            daemon=True,
+        )
+        process.start()
+        child.close()
+        # Our end is non-blocking and framed by hand (uvloop makes polled fds non-blocking anyway;
+        # Connection.recv_bytes would then fail on a message that has not fully arrived).
+        os.set_blocking(parent.fileno(), False)
+        w = _Worker(process, parent)
+        self._loop.add_reader(parent.fileno(), self._on_readable, w)
+        self._loop.add_reader(process.sentinel, self._on_exit, w)
+        return w
 
     async def close(self) -> None:
         self._closed = True
@@ -136,19 +167,34 @@ class WorkerPool:
                 job.future.cancel()
         self._jobs.clear()
         self._pending.clear()
-        executor, self._executor = self._executor, None
-        if executor is not None:
-            try:
-                await asyncio.to_thread(executor.shutdown, wait=True, cancel_futures=True)
-            except RuntimeError:  # the interpreter is exiting: no new threads; do not wait
-                executor.shutdown(wait=False, cancel_futures=True)
+        workers, self._workers = self._workers, []
+        for w in workers:
+            self._detach(w)
+            stop = pickle.dumps(None)
+            data = bytes(w.outbuf) + struct.pack("!i", len(stop)) + stop  # finish a partial frame first
+            with contextlib.suppress(OSError):
+                os.set_blocking(w.conn.fileno(), True)
+                while data:
+                    data = data[os.write(w.conn.fileno(), data) :]
+        deadline = time.monotonic() + 5.0
+        for w in workers:
+            while w.process.is_alive() and time.monotonic() < deadline:
+                await asyncio.sleep(0.02)
+            if w.process.is_alive():
+                w.process.kill()
+            w.process.join(timeout=1.0)
+            w.conn.close()
 
     # -- state --------------------------------------------------------------------------------
     @property
     def ready(self) -> bool:
-        """True once every worker of the current executor has run its initializer."""
-        counter = self._ready_counter
-        return counter is not None and not self._closed and int(counter.value) >= self.workers
+        """True once every worker has warmed up (false again while a replacement warms up)."""
+        return (
+            self._started
+            and not self._closed
+            and len(self._workers) == self.workers
+            and all(w.ready for w in self._workers)
+        )
 
     @property
     def capacity(self) -> int:
@@ -158,8 +204,8 @@ class WorkerPool:
         return len(self._pending)
 
     def running(self) -> int:
-        """Jobs handed to the executor (running, or next in a worker's call queue)."""
-        return self._running
+        """Jobs handed to workers (running, or next in line in a worker)."""
+        return sum(len(w.jobs) for w in self._workers)
 
     def retry_after(self) -> float:
         """Seconds until the queue has room again, estimated from recent job durations."""
@@ -169,18 +215,19 @@ class WorkerPool:
     # -- jobs ---------------------------------------------------------------------------------
     async def run(self, key: Hashable, fn: Callable[..., Any], *args: Any) -> Any:
         """Run ``fn(*args)`` in a worker; identical ``key`` in flight share one job."""
-        if self._closed or self._executor is None:
+        if self._closed or not self._started:
             raise WorkerCrashed("the worker pool is not running", 1.0)
         job = self._jobs.get(key)
         if job is None:
-            if self._running >= self.slots and len(self._pending) >= self.queue_limit:
+            if self.running() >= self.slots and len(self._pending) >= self.queue_limit:
                 raise Overloaded(
                     f"the build queue is full ({self.queue_limit} jobs waiting); retry later",
                     self.retry_after(),
                 )
             loop = asyncio.get_running_loop()
             job = _Job(key, fn, args, loop.create_future())
-            job.future.add_done_callback(_ignore_result)
+            job.future.add_done_callback(_retrieve)
+            job.timer = loop.call_later(self.job_timeout, self._on_timeout, job)
             self.submitted += 1
             self._jobs[key] = job
             self._pending[key] = job
@@ -197,63 +244,105 @@ class WorkerPool:
             raise
 
     def _pump(self) -> None:
-        while self._pending and self._running < self.slots and self._executor is not None:
+        while self._pending:
+            free = [w for w in self._workers if w.ready and not w.dead and len(w.jobs) < self.per_worker]
+            if not free:
+                return
+            w = min(free, key=lambda x: len(x.jobs))
             _, job = self._pending.popitem(last=False)
-            self._submit(job)
+            self._send(w, job)
 
-    def _submit(self, job: _Job) -> None:
-        assert self._executor is not None and self._loop is not None
+    def _send(self, w: _Worker, job: _Job) -> None:
+        assert self._loop is not None
+        job_id = next(self._ids)
+        payload = pickle.dumps((job_id, job.fn, job.args), protocol=pickle.HIGHEST_PROTOCOL)
+        self._write(w, struct.pack("!i", len(payload)) + payload)
         job.started = True
-        job.attempts += 1
         job.started_at = time.monotonic()
-        self._running += 1
-        generation = self._generation
-        try:
-            cf = self._executor.submit(job.fn, *job.args)
-        except BrokenProcessPool:
-            self._running -= 1
-            self._handle_crash(job, generation)
+        w.jobs[job_id] = job
+
+    def _write(self, w: _Worker, frame: bytes) -> None:
+        """Queue a frame (Connection's framing: 4-byte big-endian length) and write what fits."""
+        w.outbuf += frame
+        self._flush(w)
+
+    def _flush(self, w: _Worker) -> None:
+        assert self._loop is not None
+        if w.dead:
             return
-        if job.timer is None:
-            job.timer = self._loop.call_later(self.job_timeout, self._on_timeout, job)
-        cf.add_done_callback(
-            lambda f: self._loop.call_soon_threadsafe(self._on_done, job, f, generation)  # type: ignore[union-attr]
-        )
+        try:
+            n = os.write(w.conn.fileno(), w.outbuf)
+        except BlockingIOError:
+            n = 0
+        except OSError:  # the worker is gone: _on_exit hands its jobs out again
+            return
+        del w.outbuf[:n]
+        if w.outbuf:
+            self._loop.add_writer(w.conn.fileno(), self._flush, w)
+        else:
+            self._loop.remove_writer(w.conn.fileno())
+
+    def _read(self, w: _Worker) -> bool:
+        """Read what is available and handle every complete message; False at end of file."""
+        fd = w.conn.fileno()
+        while True:
+            try:
+                data = os.read(fd, 1 << 20)
+            except BlockingIOError:
+                break
+            except OSError:
+                return False
+            if not data:
+                return False
+            w.inbuf += data
+        buf = w.inbuf
+        while len(buf) >= 4:
+            (size,) = struct.unpack_from("!i", buf)
+            start = 4
+            if size == -1:  # Connection's header for messages over 2 GiB
+                if len(buf) < 12:
+                    break
+                (size,) = struct.unpack_from("!Q", buf, 4)
+                start = 12
+            if len(buf) < start + size:
+                break
+            message = pickle.loads(memoryview(buf)[start : start + size])
+            del buf[: start + size]
+            self._on_message(w, message)
+        return True
+
+    def _on_readable(self, w: _Worker) -> None:
+        if not self._read(w):
+            self._on_exit(w)
+            return
+        self._pump()
+
+    def _on_message(self, w: _Worker, message: tuple[Any, ...]) -> None:
+        if message[0] == "ready":
+            w.ready = True
+            return
+        job_id, ok, payload = message
+        job = w.jobs.pop(job_id, None)
+        if job is None:
+            return
+        self._avg_seconds = 0.9 * self._avg_seconds + 0.1 * (time.monotonic() - job.started_at)
+        if ok:
+            self._finish(job, result=payload)
+        elif isinstance(payload, worker.RemoteError):
+            self._finish(job, exc=_library_error(payload))
+        else:
+            self._finish(job, exc=BuildFailed(repr(payload)))
 
     def _on_timeout(self, job: _Job) -> None:
         if job.future.done():
             return
         log.warning("job %r timed out after %.1f s", job.key, self.job_timeout)
-        if self._jobs.get(job.key) is job:
-            del self._jobs[job.key]
-        self._pending.pop(job.key, None)
-        job.future.set_exception(
-            BuildTimeout(f"the chunk build took longer than {self.job_timeout:g} s", self.retry_after())
-        )
-
-    def _on_done(self, job: _Job, cf: concurrent.futures.Future[Any], generation: int) -> None:
-        self._running -= 1
-        try:
-            self._settle(job, cf, generation)
-        finally:
-            self._pump()
-
-    def _settle(self, job: _Job, cf: concurrent.futures.Future[Any], generation: int) -> None:
-        if cf.cancelled():
-            self._finish(job, exc=WorkerCrashed("the worker pool was shut down", 1.0))
-            return
-        exc = cf.exception()
-        if isinstance(exc, BrokenProcessPool):
-            self._handle_crash(job, generation)
-            return
-        seconds = time.monotonic() - job.started_at
-        self._avg_seconds = 0.9 * self._avg_seconds + 0.1 * seconds
-        if exc is None:
-            self._finish(job, result=cf.result())
-        elif isinstance(exc, worker.RemoteError):
-            self._finish(job, exc=_library_error(exc))
-        else:
-            self._finish(job, exc=BuildFailed(repr(exc)))
+        if self._pending.get(job.key) is job:
+            del self._pending[job.key]
+        self._finish(job, exc=BuildTimeout(f"the chunk build took longer than {self.job_timeout:g} s", 1.0))
+        for w in self._workers:
+            if any(j is job for j in w.jobs.values()) and w.process.is_alive():
+                w.process.kill()  # _on_exit replaces it and hands out the jobs behind this one
 
     def _finish(self, job: _Job, *, result: Any = None, exc: BaseException | None = None) -> None:
         if job.timer is not None:
@@ -267,33 +356,64 @@ class WorkerPool:
         else:
             job.future.set_result(result)
 
-    def _handle_crash(self, job: _Job, generation: int) -> None:
-        if self._closed:
-            self._finish(job, exc=WorkerCrashed("the worker pool was shut down", 1.0))
-            return
-        if generation == self._generation:
-            self._restart()
-        if job.attempts >= 2 or job.future.done():
-            self._finish(job, exc=WorkerCrashed("a worker process died while building this chunk", 1.0))
-            return
-        # Retry once, ahead of the queue.
-        job.started = False
-        self._pending[job.key] = job
-        self._pending.move_to_end(job.key, last=False)
+    def _detach(self, w: _Worker) -> None:
+        assert self._loop is not None
+        if not w.dead:
+            w.dead = True
+            self._loop.remove_reader(w.conn.fileno())
+            self._loop.remove_writer(w.conn.fileno())
+            self._loop.remove_reader(w.process.sentinel)
 
-    def _restart(self) -> None:
+    def _on_exit(self, w: _Worker) -> None:
+        if w.dead:
+            return
+        with contextlib.suppress(Exception):  # results it sent before dying are still in the pipe
+            self._read(w)
+        self._detach(w)
+        w.process.join(timeout=0.1)
+        w.conn.close()
+        if self._closed:
+            return
         self.restarts += 1
-        self._generation += 1
-        log.error("a pool worker died; recreating the pool (restart %d)", self.restarts)
-        old = self._executor
-        self._new_executor()
-        if old is not None:
-            old.shutdown(wait=False, cancel_futures=True)
         if self._on_restart is not None:
             self._on_restart()
+        # A worker that dies before it is ready (a broken install, a failing warm-up) is replaced
+        # with a growing delay instead of in a tight loop.
+        self._early_deaths = 0 if w.ready else self._early_deaths + 1
+        delay = 0.0 if w.ready else min(30.0, 0.5 * 2 ** (self._early_deaths - 1))
+        log.error(
+            "pool worker %s exited (code %s); replacing it in %.1f s", w.process.pid, w.process.exitcode, delay
+        )
+        jobs = list(w.jobs.values())
+        w.jobs.clear()
+        requeue: list[_Job] = []
+        for i, job in enumerate(jobs):
+            if job.future.done():  # timed out: already answered
+                continue
+            if i == 0:  # the job it was running
+                job.attempts += 1
+                if job.attempts >= 2:
+                    self._finish(job, exc=WorkerCrashed("a worker process died while building this chunk", 1.0))
+                    continue
+            job.started = False
+            requeue.append(job)
+        for job in reversed(requeue):  # ahead of the queue, in their order
+            self._pending[job.key] = job
+            self._pending.move_to_end(job.key, last=False)
+        self._workers = [x for x in self._workers if x is not w]
+        if delay:
+            assert self._loop is not None
+            self._loop.call_later(delay, self._replace)
+        else:
+            self._replace()
+
+    def _replace(self) -> None:
+        if not self._closed and len(self._workers) < self.workers:
+            self._workers.append(self._spawn())
+        self._pump()
 
 
-def _ignore_result(fut: concurrent.futures.Future[Any] | asyncio.Future[Any]) -> None:
+def _retrieve(fut: asyncio.Future[Any]) -> None:
     """Mark a result as retrieved so an unawaited failure is not logged as 'never retrieved'."""
     if not fut.cancelled():
         fut.exception()

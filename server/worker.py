@@ -1,11 +1,16 @@
 """Code that runs inside the pool's worker processes.
 
-The initializer sets ``NUMBA_NUM_THREADS=1`` *before* numba is imported (numba's threading layers
-stall on this VM; parallelism comes from the processes), then compiles or loads every kernel with
-``worldgen.warm_up()`` so that no request pays the JIT, then counts itself ready.
+A worker is started with :func:`serve` on one end of a pipe. It first sets ``NUMBA_NUM_THREADS=1``
+*before* numba is imported (numba's threading layers stall on this VM; parallelism comes from the
+processes), compiles or loads every kernel with ``worldgen.warm_up()`` and runs every job path once,
+so that no request pays the JIT; then it says ``("ready", pid)`` and serves jobs one at a time::
 
-Each job builds a whole chunk (fill -> mesh -> encode) and returns only ``(bytes, stage timings)``.
-Exceptions never cross the process boundary as themselves: a library error comes back as a
+    parent -> worker   (job_id, function, args)       or None: exit
+    worker -> parent   (job_id, True, result)          result = (bytes, stage timings)
+                       (job_id, False, RemoteError)
+
+Each chunk job builds the whole chunk (fill -> mesh -> encode) and returns only bytes and timings.
+Exceptions never cross the process boundary as themselves: any error comes back as a
 :class:`RemoteError` (always picklable) that the pool turns back into the library's exception type.
 """
 
@@ -14,11 +19,12 @@ from __future__ import annotations
 import functools
 import json
 import os
+import pickle
 import time
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from multiprocessing.sharedctypes import Synchronized
+    from multiprocessing.connection import Connection
 
     from worldgen import World
 
@@ -29,14 +35,13 @@ __all__ = [
     "build_map",
     "build_mesh",
     "build_voxels",
-    "init_worker",
-    "wait_ready",
+    "serve",
 ]
 
 Timings = tuple[tuple[str, float], ...]
 Result = tuple[bytes, Timings]
 
-_ready: Synchronized[int] | None = None
+_warmed = False
 _build_delay = 0.0
 
 
@@ -53,9 +58,9 @@ class RemoteError(Exception):
         return (RemoteError, (self.kind, self.field, self.message))
 
 
-def init_worker(ready: Synchronized[int], build_delay: float, numba_cache_dir: str | None) -> None:
-    """Pool initializer: single-threaded numba, kernels warmed, then counted in ``ready``."""
-    global _ready, _build_delay
+def serve(conn: Connection, build_delay: float, numba_cache_dir: str | None) -> None:
+    """A worker process's main function: warm up, say ready, then run jobs until told to stop."""
+    global _warmed, _build_delay
     os.environ["NUMBA_NUM_THREADS"] = "1"
     if numba_cache_dir:
         os.environ["NUMBA_CACHE_DIR"] = numba_cache_dir
@@ -63,10 +68,25 @@ def init_worker(ready: Synchronized[int], build_delay: float, numba_cache_dir: s
 
     worldgen.warm_up()
     _warm_jobs()
+    _warmed = True
     _build_delay = build_delay
-    _ready = ready
-    with ready.get_lock():
-        ready.value += 1
+    conn.send_bytes(pickle.dumps(("ready", os.getpid())))
+    while True:
+        try:
+            message = conn.recv_bytes()
+        except (EOFError, OSError):
+            return
+        request = pickle.loads(message)
+        if request is None:
+            return
+        job_id, fn, args = request
+        try:
+            reply = (job_id, True, fn(*args))
+        except RemoteError as exc:
+            reply = (job_id, False, exc)
+        except Exception as exc:  # a job function that is not guarded: never let it kill the worker
+            reply = (job_id, False, RemoteError(type(exc).__name__, None, str(exc)))
+        conn.send_bytes(pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL))
 
 
 def _warm_jobs() -> None:
@@ -75,14 +95,6 @@ def _warm_jobs() -> None:
         build_mesh(0, (0, 0, 0), layout, 4, "culled")
     for padding in (0, 1):
         build_voxels(0, (0, 0, 0), padding)
-
-
-def wait_ready(expected: int, timeout: float) -> int:
-    """Block until ``expected`` workers have initialised (forces the pool to start them all)."""
-    deadline = time.monotonic() + timeout
-    while _ready is not None and _ready.value < expected and time.monotonic() < deadline:
-        time.sleep(0.01)
-    return os.getpid()
 
 
 @functools.lru_cache(maxsize=32)
@@ -162,5 +174,5 @@ def crash_job() -> Result:
 
 
 def warm_state() -> tuple[int, bool]:
-    """Test hook: (pid, whether this worker's initializer finished warming up)."""
-    return os.getpid(), _ready is not None
+    """Test hook: (pid, whether this worker finished warming up before serving)."""
+    return os.getpid(), _warmed

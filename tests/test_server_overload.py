@@ -39,10 +39,10 @@ def test_readiness_flips_only_after_warm_up(tiny: Tiny) -> None:
     assert statuses[0] == 503, "ready before the worker could have warmed up"
     assert seen[0][2] == {"ready": False, "workers": 1}
     assert set(statuses[:-1]) == {503}
-    # Ready means every worker finished its initializer (worldgen.warm_up and every job path).
+    # Ready means every worker finished warming up (worldgen.warm_up and every job path) and said so.
     pool = running.app.state.pool
     assert pool.ready
-    assert int(pool._ready_counter.value) == 1
+    assert [w.ready for w in pool._workers] == [True]
     metrics = httpx.get(running.url + "/metrics").text
     assert "worldgen_pool_ready 1.0" in metrics
 

@@ -120,17 +120,24 @@ def test_library_errors_come_back_as_themselves(h: Harness) -> None:
     assert info.value.field == "cy"
 
 
-def test_job_timeout(h: Harness) -> None:
+def test_job_timeout_fails_the_job_and_replaces_its_worker(h: Harness) -> None:
     pool = h.pool
+    before = pool.restarts
     old, pool.job_timeout = pool.job_timeout, 0.3
     try:
         t0 = time.monotonic()
         with pytest.raises(BuildTimeout):
-            h.run(pool.run("slow", worker.sleep_job, 1.5))
+            h.run(pool.run("slow", worker.sleep_job, 30.0))
         assert time.monotonic() - t0 < 1.0
     finally:
         pool.job_timeout = old
-    # The slot frees itself when the worker finishes; the pool keeps working.
+
+    async def replaced() -> None:
+        while pool.restarts == before or not pool.ready:
+            await asyncio.sleep(0.05)
+
+    h.run(replaced())  # the stuck worker was killed and a fresh one warmed up
+    assert pool.restarts == before + 1
     assert h.run(pool.run("after-timeout", worker.sleep_job, 0.0)) == (b"", ())
 
 
@@ -143,7 +150,7 @@ def test_dead_worker_restarts_the_pool(h: Harness) -> None:
         with pytest.raises(WorkerCrashed):
             await pool.run("poison", worker.crash_job)
         assert pool.restarts == before + 2  # crashed, retried once, crashed again
-        assert await innocent == (b"", ())  # interrupted by the crash, retried
+        assert await innocent == (b"", ())  # the other worker was not disturbed
         await h.wait_ready()
         assert await pool.run("after-crash", worker.sleep_job, 0.0) == (b"", ())
 

@@ -214,3 +214,9 @@ def test_warm_up_kernels_runs() -> None:
     from worldgen.wire import warm_up_kernels
 
     warm_up_kernels()
+
+
+def test_fast_path_with_uint32_indices_matches_general_path() -> None:
+    culled = mesh_chunk(checkerboard())  # 98,304 quads: uint32 indices
+    as_greedy = ChunkMesh(culled.opaque, culled.cutout, culled.translucent, 4, "greedy")
+    assert encode_mesh(culled, COORD)[92:] == encode_mesh(as_greedy, COORD)[92:]

@@ -163,11 +163,11 @@ def _pad4(n: int) -> int:
 
 
 _SCRATCH = threading.local()
-_SCRATCH_MAX = 1 << 20
+_SCRATCH_MAX = 16 << 20  # the largest payload (every face of a 32^3 chunk, standard layout) is ~21 MB
 
 
 def _scratch(size: int) -> U8:
-    """A per-thread reusable work buffer for payloads up to 1 MiB.
+    """A per-thread reusable work buffer, grown to the largest payload seen (up to 16 MiB).
 
     A fresh buffer per call costs more than the encoding itself on this VM: freeing it (with the
     ``bytes`` copy) lets malloc trim the heap, so the next call page-faults the memory back in.
@@ -175,8 +175,8 @@ def _scratch(size: int) -> U8:
     if size > _SCRATCH_MAX:
         return np.empty(size, np.uint8)
     buf: U8 | None = getattr(_SCRATCH, "buf", None)
-    if buf is None:
-        buf = np.empty(_SCRATCH_MAX, np.uint8)
+    if buf is None or buf.size < size:
+        buf = np.empty(max(size, 1 << 18), np.uint8)
         _SCRATCH.buf = buf
     return buf[:size]
 
@@ -263,8 +263,8 @@ def warm_up_kernels() -> None:
 
 
 @njit(cache=True)
-def _fill_compact_unit16(quads64, unit0, uv1, levels, flip, pairs, verts32, idx32):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """Compact vertices of 1x1 quads, uint16 indices written in pairs (vertex_count <= 65536).
+def _fill_compact_unit(quads64, unit0, uv1, levels, flip, pairs, verts32, idx32, wide):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Compact vertices of 1x1 quads; ``idx32`` holds uint32 indices if ``wide``, else uint16 pairs.
 
     Returns False, having written garbage, at the first quad that is not 1x1.
     """
@@ -283,6 +283,9 @@ def _fill_compact_unit16(quads64, unit0, uv1, levels, flip, pairs, verts32, idx3
             # u32 views only: sections are 4-aligned, and one view type means one compiled version.
             verts32[2 * (b + c)] = np.uint32(cell + unit0[f4 + c] + levels[packed, c])
             verts32[2 * (b + c) + 1] = np.uint32(w1 | uv1[c])
+        if wide:
+            _fill_indices(idx32, q, flip[packed])
+            continue
         fl = 1 if flip[packed] else 0
         base = np.uint64(b | (b << 16))  # b + 3 <= 65535, so the low half never carries
         i = 3 * q
@@ -356,11 +359,10 @@ def encode_mesh(mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, la
             continue
         vbytes = buf[voff : voff + vc * stride]
         ibytes = buf[ioff : ioff + ic * isz]
-        if lay == 0 and isz == 2 and mesh.mesher == "culled":
+        if lay == 0 and mesh.mesher == "culled":
             quads64 = np.ascontiguousarray(sub.quads).reshape(-1).view(np.uint64)
-            if _fill_compact_unit16(
-                quads64, _UNIT0, _UV1, _LEVELS, _FLIP, _PAIRS, vbytes.view(np.uint32), ibytes.view(np.uint32)
-            ):
+            v32, i32 = vbytes.view(np.uint32), ibytes.view(np.uint32)
+            if _fill_compact_unit(quads64, _UNIT0, _UV1, _LEVELS, _FLIP, _PAIRS, v32, i32, isz == 4):
                 continue
         idx = ibytes.view(np.uint16 if isz == 2 else np.uint32)
         if lay == 0:

@@ -557,6 +557,7 @@ class ChunkMesh:
         return len(self.opaque) + len(self.cutout) + len(self.translucent)
 
 
+_PROBES = (PADDED_SIZE**3 // 4, PADDED_SIZE**3 // 2, 3 * PADDED_SIZE**3 // 4)  # cheap early outs
 _NO_QUADS = np.zeros((0, 8), np.uint8)
 _NO_QUADS.setflags(write=False)
 _EMPTY_SUB = SubMesh(_NO_QUADS)
@@ -597,7 +598,14 @@ def mesh_chunk(padded: npt.NDArray[np.uint8], *, ao: int = 4, mesher: str = "cul
     b0 = flat[0]
     # Sky and solid rock: a uniform chunk of a non-cutout block shows no face. Checking the last voxel
     # first makes the test nearly free for every other chunk.
-    if b0 == flat[-1] and _CLASSES[b0] != 2 and bool((flat == b0).all()):
+    if (
+        b0 == flat[-1]
+        and b0 == flat[_PROBES[0]]
+        and b0 == flat[_PROBES[1]]
+        and b0 == flat[_PROBES[2]]
+        and _CLASSES[b0] != 2
+        and bool((flat == b0).all())
+    ):
         return ChunkMesh(_EMPTY_SUB, _EMPTY_SUB, _EMPTY_SUB, int(ao), str(mesher))
     lut = _AO_LUT[0 if ao == 4 else 1]
     subs = _culled_kernel(vox, _CLASSES, _LANES, _TGROUP, lut)

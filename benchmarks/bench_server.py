@@ -257,7 +257,7 @@ async def streams(url: str, radius: int, cold: int, warm: int) -> dict[str, Any]
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
-    ap.add_argument("--raw-chunks", type=int, default=600)
+    ap.add_argument("--raw-chunks", type=int, default=3000)
     ap.add_argument("--cold-seconds", type=float, default=6.0)
     ap.add_argument("--cold-paths", type=int, default=20000)
     ap.add_argument("--cold-connections", type=int, default=8)

@@ -27,6 +27,7 @@ __all__ = [
     "WorkerCrashed",
     "field_of_loc",
     "install_error_handlers",
+    "unavailable_response",
 ]
 
 log = logging.getLogger("server.errors")
@@ -98,12 +99,17 @@ async def _worldgen_handler(request: Request, exc: Exception) -> JSONResponse:
     return _error(422, str(exc), exc.field)
 
 
+def unavailable_response(exc: ServiceUnavailable) -> JSONResponse:
+    """The 503 for ``exc``, with ``Retry-After`` in whole seconds (at least 1)."""
+    retry = str(max(1, math.ceil(exc.retry_after)))
+    return _error(503, exc.message, None, {"Retry-After": retry})
+
+
 async def _unavailable_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, ServiceUnavailable)
     if isinstance(exc, Overloaded):
         request.app.state.metrics.overloaded.inc()
-    retry = str(max(1, math.ceil(exc.retry_after)))
-    return _error(503, exc.message, None, {"Retry-After": retry})
+    return unavailable_response(exc)
 
 
 async def _http_handler(request: Request, exc: Exception) -> JSONResponse:

@@ -1,11 +1,13 @@
-"""A small ASGI fast path that serves *cache hits* of chunk payloads without FastAPI's routing and
-dependency solving (about 3x less work per request; a hit is the common case behind a viewer).
+"""A small ASGI fast path that serves well-formed chunk requests without FastAPI's routing and
+dependency solving (a cached hit costs ~35 us instead of ~220 us in-process; a cold build saves the
+same ~0.2 ms of event-loop time, which on 2 cores is taken from the pool workers).
 
 It answers only when everything is unambiguous: ``GET /v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}/mesh``
-or ``.../voxels`` with plain integer coordinates, only the documented query parameters each given
-once with an accepted value, and the body (and the negotiated content-coding variant) already in the
-cache. Anything else (a miss, a malformed or unusual request, a variant not yet compressed) falls
-through to the FastAPI routes, which produce the same headers and bytes; a test pins the equality.
+or ``.../voxels`` with a valid seed, plain integer coordinates inside the world, and only the
+documented query parameters, each given once with an accepted value. It then does what the routes
+do through the same ChunkService (cache, single-flight, pool, compressed variants) and answers 503
+the same way. Anything else (a malformed or unusual request, an unexpected library error) falls
+through to the FastAPI routes; a test pins that both give the same headers and bytes.
 """
 
 from __future__ import annotations
@@ -17,11 +19,11 @@ from urllib.parse import parse_qsl
 
 from starlette.types import ASGIApp, Receive, Scope, Send
 
-from worldgen.coords import ChunkCoord
+from worldgen.coords import check_chunk_coord
 from worldgen.errors import WorldgenError
 from worldgen.seeds import MAX_SEED_TEXT, seed_to_int
 
-from .cache import ResponseCache
+from .errors import Overloaded, ServiceUnavailable, unavailable_response
 from .http import IMMUTABLE, etag_matches, negotiate_encoding
 from .metrics import Metrics
 from .routes.chunks import MESH_MEDIA_TYPE, MESH_ROUTE, VOXELS_MEDIA_TYPE, VOXELS_ROUTE
@@ -72,11 +74,11 @@ class ChunkFastPath:
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] == "http" and scope["method"] == "GET" and scope["path"].startswith("/v1/worlds/"):
             service = self._service()
-            if service is not None and await self._serve(service, scope, send):
+            if service is not None and await self._serve(service, scope, receive, send):
                 return
         await self.app(scope, receive, send)
 
-    async def _serve(self, service: ChunkService, scope: Scope, send: Send) -> bool:
+    async def _serve(self, service: ChunkService, scope: Scope, receive: Receive, send: Send) -> bool:
         parts = scope["path"].split("/")
         # ["", "v1", "worlds", seed, "chunks", cx, cy, cz, kind]
         if len(parts) != 9 or parts[4] != "chunks":
@@ -87,7 +89,12 @@ class ChunkFastPath:
         seed = _seed(parts[3])
         if seed is None or not all(_INT.fullmatch(p) for p in parts[5:8]):
             return False
-        coord = ChunkCoord(int(parts[5]), int(parts[6]), int(parts[7]))
+        try:
+            coord = check_chunk_coord(int(parts[5]), int(parts[6]), int(parts[7]))
+        except WorldgenError:
+            return False
+        padding = 1
+        opts = MeshOptions()
         if kind == "mesh":
             q = _query(scope["query_string"], _MESH_VALUES)
             if q is None:
@@ -103,12 +110,9 @@ class ChunkFastPath:
             q = _query(scope["query_string"], _VOXEL_VALUES)
             if q is None:
                 return False
-            etag = service.voxels_etag(seed, coord, 0 if q.get("padding") == "0" else 1)
+            padding = 0 if q.get("padding") == "0" else 1
+            etag = service.voxels_etag(seed, coord, padding)
             media_type, route = VOXELS_MEDIA_TYPE, VOXELS_ROUTE
-        cache: ResponseCache = service.cache
-        body = cache.get(etag)
-        if body is None:
-            return False
         accept = if_none_match = None
         for name, value in scope["headers"]:
             if name == b"accept-encoding":
@@ -129,11 +133,17 @@ class ChunkFastPath:
             await send({"type": "http.response.start", "status": 304, "headers": headers})
             await send({"type": "http.response.body", "body": b""})
             return True
-        data = body.data if encoding == "identity" else cache.get_variant(etag, encoding)
-        if data is None:
+        try:
+            body = await (service.mesh(seed, coord, opts) if kind == "mesh" else service.voxels(seed, coord, padding))
+        except ServiceUnavailable as exc:
+            if isinstance(exc, Overloaded):
+                self._metrics.overloaded.inc()
+            await unavailable_response(exc)(scope, receive, send)
+            return True
+        except Exception:  # unexpected: let the routes and their handlers answer
             return False
-        self._metrics.cache_hits.labels(kind).inc()
-        self._metrics.fast_hits.inc()
+        data = await service.encoded(body, encoding)
+        self._metrics.fast_responses.inc()
         self._metrics.bytes_served.labels(encoding).inc(len(data))
         headers.append((b"content-length", str(len(data)).encode()))
         headers.append((b"content-type", media_type.encode()))

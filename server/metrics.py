@@ -43,8 +43,10 @@ class Metrics:
         self.pool_ready = Gauge("worldgen_pool_ready", "1 once every worker has warmed up", registry=r)
         self.cache_hits = Counter("worldgen_cache_hits", "Response cache hits", ["kind"], registry=r)
         self.cache_misses = Counter("worldgen_cache_misses", "Response cache misses", ["kind"], registry=r)
-        self.fast_hits = Counter(
-            "worldgen_fastpath_hits", "Cache hits served by the ASGI fast path (no FastAPI routing)", registry=r
+        self.fast_responses = Counter(
+            "worldgen_fastpath_responses",
+            "Chunk responses (200) served by the ASGI fast path, without FastAPI routing",
+            registry=r,
         )
         self.cache_bytes = Gauge("worldgen_cache_bytes", "Bytes held by the response cache", registry=r)
         self.bytes_served = Counter(

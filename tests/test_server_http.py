@@ -205,11 +205,17 @@ def test_metrics(server: RunningServer, client: httpx.Client) -> None:  # noqa: 
     assert "/v1/worlds/hello" not in text  # routes are labelled by template, never by raw path
 
 
-def _fast_hits(client: httpx.Client, server: RunningServer) -> float:  # noqa: F811
+def _fast_responses(client: httpx.Client, server: RunningServer) -> float:  # noqa: F811
     for line in client.get(f"{server.url}/metrics").text.splitlines():
-        if line.startswith("worldgen_fastpath_hits_total "):
+        if line.startswith("worldgen_fastpath_responses_total "):
             return float(line.split()[1])
     raise AssertionError("no fast-path metric")
+
+
+def _get_raw(client: httpx.Client, url: str, headers: dict[str, str]) -> tuple[int, dict[str, str], bytes]:
+    with client.stream("GET", url, headers=headers) as r:
+        body = b"".join(r.iter_raw())
+        return r.status_code, {k: v for k, v in r.headers.items() if k != "date"}, body
 
 
 @pytest.mark.parametrize(
@@ -222,35 +228,33 @@ def _fast_hits(client: httpx.Client, server: RunningServer) -> float:  # noqa: F
         ("", "voxels", "zstd"),
     ],
 )
-def test_fast_path_hits_equal_the_routes(
-    server: RunningServer, client: httpx.Client, query: str, kind: str, encoding: str  # noqa: F811
+@pytest.mark.parametrize("first", ["routes", "fast path"])
+def test_fast_path_equals_the_routes(
+    server: RunningServer, client: httpx.Client, query: str, kind: str, encoding: str, first: str  # noqa: F811
 ) -> None:
-    url = f"{server.url}/v1/worlds/fast-{kind}-{encoding}/chunks/1/0/-1/{kind}{query}"
+    url = f"{server.url}/v1/worlds/fast-{kind}-{encoding}-{first}/chunks/1/0/-1/{kind}{query}"
+    # An extra query parameter is ignored by the routes but makes the fast path step aside.
+    via_routes = url + ("&" if "?" in url else "?") + "via=routes"
     headers = {"accept-encoding": encoding}
-    before = _fast_hits(client, server)
-    with client.stream("GET", url, headers=headers) as miss:  # built, compressed: the FastAPI route
-        miss_body = b"".join(miss.iter_raw())
-    with client.stream("GET", url, headers=headers) as hit:  # from the cache: the fast path
-        hit_body = b"".join(hit.iter_raw())
-    assert _fast_hits(client, server) == before + 1
-    assert hit.status_code == miss.status_code == 200
-    assert hit_body == miss_body
-    drop = {"date"}
-    assert {k: v for k, v in hit.headers.items() if k not in drop} == {
-        k: v for k, v in miss.headers.items() if k not in drop
-    }
+    order = [via_routes, url] if first == "routes" else [url, via_routes]
+    before = _fast_responses(client, server)
+    miss = _get_raw(client, order[0], headers)  # builds and compresses
+    hit = _get_raw(client, order[1], headers)  # from the cache
+    assert _fast_responses(client, server) == before + 1
+    assert miss[0] == hit[0] == 200
+    assert miss == hit
     # Conditional requests agree too.
-    cond = {**headers, "if-none-match": hit.headers["etag"]}
-    fast_304 = client.get(url, headers=cond)
-    assert fast_304.status_code == 304 and fast_304.headers["etag"] == hit.headers["etag"]
+    for u in (url, via_routes):
+        r304 = client.get(u, headers={**headers, "if-none-match": hit[1]["etag"]})
+        assert r304.status_code == 304 and r304.headers["etag"] == hit[1]["etag"]
 
 
 def test_unusual_requests_fall_through_to_the_routes(server: RunningServer, client: httpx.Client) -> None:  # noqa: F811
     url = mesh_url(server, COORDS[0])
     client.get(url, headers=IDENTITY)
-    before = _fast_hits(client, server)
+    before = _fast_responses(client, server)
     assert client.get(url + "?unknown=1", headers=IDENTITY).status_code == 200
     assert client.get(url + "?layout=compact&layout=compact", headers=IDENTITY).status_code == 200
     assert client.get(url + "?ao=5", headers=IDENTITY).status_code == 422
     assert client.get(mesh_url(server, (0, 99, 0)), headers=IDENTITY).status_code == 422
-    assert _fast_hits(client, server) == before
+    assert _fast_responses(client, server) == before

@@ -17,7 +17,7 @@ Exceptions a caller must expect (all map to HTTP responses in :mod:`server.error
     worldgen.errors.WorldgenError 422 naming the field (bad seed, coordinate, option)
 
 Concurrency contract for streaming callers: keep at most ``service.capacity`` misses outstanding
-(``capacity`` = workers + queue_limit), otherwise later requests get :class:`Overloaded`.
+(``capacity`` = 2 x workers + queue_limit), otherwise later requests get :class:`Overloaded`.
 Cancelling an awaiting coroutine withdraws it from the job; a job nobody waits for any more is
 removed from the queue before a worker starts it.
 """
@@ -195,12 +195,12 @@ class ChunkService:
         return self._pool.queue_depth()
 
     def in_flight(self) -> int:
-        """Jobs running in a worker."""
+        """Jobs handed to workers (running, or next in line in a worker)."""
         return self._pool.running()
 
     @property
     def capacity(self) -> int:
-        """Misses that can be outstanding at once before :class:`Overloaded` (workers + queue limit)."""
+        """Misses that can be outstanding at once before :class:`Overloaded` (pool slots + queue limit)."""
         return self._pool.capacity
 
     @property

@@ -32,11 +32,21 @@ class Settings(BaseSettings):
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Origins allowed by CORS (none by default)"
     )
+    # >>> connection limits (server/limits.py, docs/reliability.md)
+    request_read_timeout: float = Field(
+        default=10.0, gt=0, description="Seconds a client has to send a whole request (head and body), else 408"
+    )
+    keep_alive_timeout: int = Field(default=5, ge=1, description="Seconds an idle keep-alive connection is kept")
+    max_header_bytes: int = Field(
+        default=32 * 1024, ge=1024, description="Largest request head (target, header names and values), else 431"
+    )
+    max_headers: int = Field(default=100, ge=8, description="Most request headers, else 431")
+    # <<< connection limits
 
     # -- pool ---------------------------------------------------------------------------------
     workers: int = Field(default_factory=_default_workers, ge=1, le=256, description="Pool processes")
     queue_limit: int = Field(default=256, ge=0, description="Jobs that may wait for a worker before 503")
-    job_timeout: float = Field(default=30.0, gt=0, description="Seconds a single build may take before 503")
+    job_timeout: float = Field(default=30.0, gt=0, description="Seconds a job may take from being queued before 503")
     start_method: Literal["spawn", "forkserver"] = Field(
         default="spawn", description="multiprocessing start method"
     )

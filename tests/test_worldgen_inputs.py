@@ -115,3 +115,13 @@ def test_bad_map_sizes(world: World, args: tuple[object, ...], field: str) -> No
     with pytest.raises(OptionError) as e:
         world.render_map(*args)  # type: ignore[arg-type]
     assert e.value.field == field
+
+
+@pytest.mark.parametrize(
+    "options, field",
+    [({"layout": "fancy"}, "layout"), ({"ao": 2}, "ao"), ({"ao": "4"}, "ao"), ({"mesher": "smart"}, "mesher")],
+)
+def test_bad_mesh_options(world: World, options: dict[str, object], field: str) -> None:
+    with pytest.raises(OptionError) as e:
+        world.chunk_mesh(0, 0, 0, **options)  # type: ignore[arg-type]
+    assert e.value.field == field

@@ -177,11 +177,13 @@ class World:
         float16x4 UV, 20 bytes); ``ao``: 4 (0fps, default) or 3 (the seed devlog's 3 levels);
         ``mesher``: ``"culled"`` (default) or ``"greedy"``.
         """
-        from .meshing import mesh_chunk
+        from .meshing import check_mesh_options, mesh_chunk
         from .wire import LAYOUTS, encode_mesh
 
-        if layout not in LAYOUTS:  # checked before the fill so bad options cost nothing
+        # Options are checked before the fill, so bad ones cost nothing.
+        if layout not in LAYOUTS:
             raise OptionError("layout", f"must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+        check_mesh_options(ao, mesher)
         coord = check_chunk_coord(cx, cy, cz)
         mesh = mesh_chunk(self._fill_padded(coord), ao=ao, mesher=mesher)
         return encode_mesh(mesh, coord, layout=layout)

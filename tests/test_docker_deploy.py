@@ -388,8 +388,3 @@ def test_swarm_replaces_a_killed_task_and_no_request_fails(swarm: Swarm, world: 
     assert not failures, f"{len(failures)} of {served} requests failed while a task was replaced: {failures[:5]}"
     assert replaced, "swarm did not replace the killed task within 90 s"
 
-
-def test_docker_budget(engine: Engine) -> None:
-    """Reports the measured phases (printed at teardown); always passes."""
-    assert engine.timings
-

@@ -34,18 +34,28 @@ def _add_serve(sub: Any) -> None:
 
 
 def uvicorn_config(settings: Settings) -> uvicorn.Config:
-    """The uvicorn configuration the service runs with (uvloop, httptools), for ``settings``."""
+    """The uvicorn configuration the service runs with (uvloop, httptools with the limits of
+    :mod:`server.limits`; never reload), for ``settings``."""
     import uvicorn
 
     from .app import create_app
+    from .limits import HttpLimits, guarded_httptools
     from .logs import log_config
 
+    limits = HttpLimits(
+        request_read_timeout=settings.request_read_timeout,
+        max_header_bytes=settings.max_header_bytes,
+        max_headers=settings.max_headers,
+        write_stall_timeout=settings.stream_send_timeout,
+    )
     return uvicorn.Config(
         create_app(settings),
         host=settings.host,
         port=settings.port,
         loop="uvloop",
-        http="httptools",
+        http=guarded_httptools(limits),  # httptools with a request read timeout and head limits
+        timeout_keep_alive=settings.keep_alive_timeout,
+        reload=False,
         ws="auto",
         ws_max_size=settings.ws_max_size,
         ws_per_message_deflate=settings.ws_per_message_deflate,

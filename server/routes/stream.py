@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Query, Request
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from starlette.requests import ClientDisconnect
 from starlette.responses import JSONResponse, Response
 
 from worldgen.coords import CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE, ChunkCoord, check_chunk_coord
@@ -184,7 +185,10 @@ async def _read_bounded(request: Request, limit: int) -> bytes | None:
 async def post_stream(request: Request, chunks: Chunks, settings: SettingsDep, seed: Seed) -> Response:
     # The body is read here, bounded, rather than by a pydantic parameter: FastAPI would buffer any
     # size of body before validating it.
-    raw = await _read_bounded(request, settings.stream_max_body_bytes)
+    try:
+        raw = await _read_bounded(request, settings.stream_max_body_bytes)
+    except ClientDisconnect:  # gone mid-body (or cut off by the request read timeout): no one to answer
+        return Response(status_code=400)
     if raw is None:
         return JSONResponse(
             {"detail": f"the body is larger than {settings.stream_max_body_bytes} bytes", "field": None},

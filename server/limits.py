@@ -1,0 +1,205 @@
+"""Connection-level limits uvicorn does not enforce by itself: a bounded time to send a request, a
+bounded size of its head, and a bounded time a response write may stay blocked.
+
+uvicorn (0.56, httptools) arms its keep-alive timer only *after* a response, and llhttp has no limit
+on the size of a request head. Without this module a client that connects and sends nothing, or
+sends its headers one byte a second (slowloris), holds a connection (a file descriptor and a parser)
+forever, and a client may send megabytes of headers that are all kept in memory. Measured on this
+service before the fix: an idle connection was still open after 8 s, a 1 MiB header and 20,000
+headers were both answered 200.
+
+:func:`guarded_httptools` returns a subclass of uvicorn's ``HttpToolsProtocol`` (pass it as
+``uvicorn.Config(http=...)``) that adds:
+
+* **request read timeout** (``request_read_timeout``): from the first byte of a request (or the
+  connection being opened) to the end of its body. Expired before a response started: ``408`` and
+  the connection is closed; while the app is reading the body: the connection is closed (the app
+  sees a disconnect). Idle time between requests is uvicorn's own ``timeout_keep_alive``.
+* **request head limits** (``max_header_bytes`` for the request line target plus every header name
+  and value, ``max_headers`` for their number): beyond either, ``431`` and the connection is closed.
+  Nothing more of that request is parsed or buffered.
+* **write stall timeout** (``write_stall_timeout``): a response write that stays blocked (the client
+  does not read, its TCP window is full) for longer closes the connection, so a client that never
+  reads cannot keep a request task and its buffers alive. Streams and WebSockets have the same
+  bound at their own level (``stream_send_timeout``).
+
+A WebSocket upgrade hands the transport to the WebSocket protocol: every timer of the HTTP phase is
+cancelled then (the WebSocket has its own idle timeout and ``ws_max_size``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
+
+__all__ = ["HttpLimits", "guarded_httptools"]
+
+
+@dataclass(frozen=True)
+class HttpLimits:
+    request_read_timeout: float = 10.0
+    max_header_bytes: int = 32 * 1024
+    max_headers: int = 100
+    write_stall_timeout: float = 30.0
+
+
+_REASONS = {408: b"Request Timeout", 431: b"Request Header Fields Too Large"}
+
+
+class GuardedHttpToolsProtocol(HttpToolsProtocol):
+    """``HttpToolsProtocol`` with the limits of :class:`HttpLimits` (see the module docstring)."""
+
+    limits: HttpLimits = HttpLimits()
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._read_timer: asyncio.TimerHandle | None = None
+        self._stall_timer: asyncio.TimerHandle | None = None
+        self._head_bytes = 0  # request target + header names and values of the current request
+        self._head_count = 0
+        self._head_raw = 0  # raw bytes received while in a request head (httptools buffers them)
+        self._in_head = True
+        self._refused = False
+
+    # -- timers -------------------------------------------------------------------------------
+    def _arm_read(self) -> None:
+        if self._read_timer is None:
+            self._read_timer = self.loop.call_later(self.limits.request_read_timeout, self._read_expired)
+
+    def _disarm_read(self) -> None:
+        if self._read_timer is not None:
+            self._read_timer.cancel()
+            self._read_timer = None
+
+    def _disarm_stall(self) -> None:
+        if self._stall_timer is not None:
+            self._stall_timer.cancel()
+            self._stall_timer = None
+
+    def _read_expired(self) -> None:
+        self._read_timer = None
+        if self.transport is None or self.transport.is_closing():
+            return
+        cycle = self.cycle
+        if cycle is None or cycle.response_complete or not cycle.response_started:
+            # Still in the head, or the app is waiting for the rest of the body: answer 408 (the
+            # app then sees a disconnect and its own response goes nowhere).
+            self._refuse(408, "the request was not received within the read timeout")
+        else:  # the app already answers: just drop the connection
+            self.transport.close()
+
+    def _stall_expired(self) -> None:
+        self._stall_timer = None
+        if self.transport is not None and not self.transport.is_closing():
+            stall = self.limits.write_stall_timeout
+            self.logger.info("closing a connection whose client has not read for %.0f s", stall)
+            self.transport.abort()
+
+    def _refuse(self, status: int, message: str) -> None:
+        self._refused = True
+        body = json.dumps({"detail": message, "field": None}, separators=(",", ":")).encode()
+        head = b"HTTP/1.1 %d %s\r\n" % (status, _REASONS[status])
+        headers = b"content-type: application/json\r\ncontent-length: %d\r\nconnection: close\r\n\r\n" % len(body)
+        self.transport.write(head + headers + body)
+        self.transport.close()
+
+    # -- protocol events ----------------------------------------------------------------------
+    def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+        super().connection_made(transport)
+        self._arm_read()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._disarm_read()
+        self._disarm_stall()
+        super().connection_lost(exc)
+
+    def data_received(self, data: bytes) -> None:
+        if self._refused:
+            return
+        self._arm_read()  # the first bytes of a next request (no-op while one is being read)
+        if self._in_head:
+            self._head_raw += len(data)
+        super().data_received(data)
+        # httptools hands a header to us only once it is complete: a header that never ends is
+        # caught here, after at most one read's worth of bytes beyond the limit.
+        if self._in_head and not self._refused and self._head_raw > self.limits.max_header_bytes + 1024:
+            self._too_large()
+
+    def send_400_response(self, msg: str) -> None:
+        if self._refused:  # a limit already answered this request (the parser error is ours)
+            return
+        super().send_400_response(msg)
+
+    def handle_websocket_upgrade(self) -> None:
+        self._disarm_read()
+        self._disarm_stall()
+        super().handle_websocket_upgrade()
+
+    def pause_writing(self) -> None:
+        super().pause_writing()
+        if self._stall_timer is None:
+            self._stall_timer = self.loop.call_later(self.limits.write_stall_timeout, self._stall_expired)
+
+    def resume_writing(self) -> None:
+        self._disarm_stall()
+        super().resume_writing()
+
+    # -- parser callbacks ---------------------------------------------------------------------
+    def on_message_begin(self) -> None:
+        self._head_bytes = 0
+        self._head_count = 0
+        super().on_message_begin()
+
+    def _too_large(self) -> None:
+        self._disarm_read()
+        self._refuse(
+            431,
+            f"the request head is larger than {self.limits.max_header_bytes} bytes "
+            f"or has more than {self.limits.max_headers} headers",
+        )
+
+    def _count(self, nbytes: int, fields: int) -> bool:
+        """Count part of the head; False (and the request refused) once it is over a limit."""
+        if self._refused:
+            return False
+        self._head_bytes += nbytes
+        self._head_count += fields
+        if self._head_bytes > self.limits.max_header_bytes or self._head_count > self.limits.max_headers:
+            self._too_large()
+            return False
+        return True
+
+    # After a refusal the rest of the bytes already handed to the parser are parsed, but nothing of
+    # them is kept and no request is started.
+    def on_url(self, url: bytes) -> None:
+        if self._count(len(url), 0):
+            super().on_url(url)
+
+    def on_header(self, name: bytes, value: bytes) -> None:
+        if self._count(len(name) + len(value), 1):
+            super().on_header(name, value)
+
+    def on_headers_complete(self) -> None:
+        self._in_head = False
+        if not self._refused:
+            super().on_headers_complete()
+
+    def on_body(self, body: bytes) -> None:
+        if not self._refused:
+            super().on_body(body)
+
+    def on_message_complete(self) -> None:
+        self._disarm_read()
+        self._in_head = True
+        self._head_raw = 0
+        if not self._refused:
+            super().on_message_complete()
+
+
+def guarded_httptools(limits: HttpLimits) -> type[GuardedHttpToolsProtocol]:
+    """A protocol class for ``uvicorn.Config(http=...)`` enforcing ``limits``."""
+    return type("GuardedHttpToolsProtocol", (GuardedHttpToolsProtocol,), {"limits": limits})

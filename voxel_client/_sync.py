@@ -1,0 +1,344 @@
+"""The blocking client: :class:`Client` and its stream iterator :class:`ChunkStream`."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from types import TracebackType
+from typing import Any, Generic, TypeVar
+
+import httpx
+import numpy as np
+import numpy.typing as npt
+
+from worldgen.blocks import BlockInfo
+from worldgen.coords import ChunkCoord
+from worldgen.wire import DecodedMesh, Frame
+from worldgen.world import ColumnInfo
+
+from ._base import DEFAULT_TIMEOUT, ClientConfig, RequestSpec, StreamSpec, coord_of, map_httpx_error
+from ._errors import ClientError, ProtocolError, error_for_status
+from ._protocol import (
+    Ao,
+    Direction,
+    FrameReader,
+    Layout,
+    Mesher,
+    MeshOptions,
+    Seed,
+    cache_key,
+    check_mesh,
+    chunk_count,
+    decode_voxel_payload,
+    parse_blocks,
+    parse_column,
+)
+
+__all__ = ["ChunkStream", "Client"]
+
+T = TypeVar("T")
+
+
+class ChunkStream(Iterator[T], Generic[T]):
+    """The frames of one HTTP stream as they arrive: an iterator of ``(coord, mesh)`` (or
+    ``(coord, payload bytes)`` for the raw variants), each chunk exactly once.
+
+    The request is sent on the first ``next()``. Use it in a ``with`` block (or call :meth:`close`)
+    when you may stop early: closing the connection makes the server withdraw the builds still queued.
+    Raises :class:`~voxel_client.StreamIncomplete` if the stream ends before all of its frames.
+    """
+
+    def __init__(self, open_response: Callable[[], httpx.Response], convert: Callable[[Frame], T]) -> None:
+        self._open = open_response
+        self._convert = convert
+        self._response: httpx.Response | None = None
+        self._chunks: Iterator[bytes] | None = None
+        self._reader: FrameReader | None = None
+        self._pending: deque[Frame] = deque()
+        self._done = False
+
+    @property
+    def chunk_count(self) -> int | None:
+        """``X-Chunk-Count``: the number of frames of the stream (``None`` before it has started)."""
+        return None if self._reader is None else self._reader.expected
+
+    @property
+    def received(self) -> int:
+        return 0 if self._reader is None else self._reader.received
+
+    def _start(self) -> tuple[Iterator[bytes], FrameReader]:
+        if self._chunks is None or self._reader is None:
+            self._response = self._open()
+            try:
+                self._reader = FrameReader(chunk_count(self._response.headers))
+            except ProtocolError:
+                self.close()
+                raise
+            self._chunks = self._response.iter_bytes()
+        return self._chunks, self._reader
+
+    def __iter__(self) -> ChunkStream[T]:
+        return self
+
+    def __next__(self) -> T:
+        while not self._pending:
+            if self._done:
+                raise StopIteration
+            chunks, reader = self._start()
+            try:
+                data = next(chunks, None)
+                if data is None:
+                    self._done = True
+                    reader.finish()
+                    self.close()
+                else:
+                    self._pending.extend(reader.feed(data))
+            except httpx.HTTPError as exc:
+                self._done = True
+                self.close()
+                if isinstance(exc, httpx.RemoteProtocolError | httpx.ReadError):
+                    reader.finish(cause=str(exc) or type(exc).__name__)  # raises StreamIncomplete if short
+                raise map_httpx_error(exc) from exc
+            except ClientError:
+                self._done = True
+                self.close()
+                raise
+        return self._convert(self._pending.popleft())
+
+    def close(self) -> None:
+        """Close the connection (the server then stops building for this stream)."""
+        self._done = True
+        if self._response is not None:
+            self._response.close()
+
+    def __enter__(self) -> ChunkStream[T]:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class Client:
+    """A blocking client of one world of a voxel-worldgen server.
+
+    ``layout``, ``ao`` and ``mesher`` are the default mesh options (each method can override them);
+    ``retries`` > 0 retries a request answered 503 (or 429) after the server's ``Retry-After``,
+    capped at ``max_retry_wait`` seconds; ``cache_size`` > 0 keeps that many chunk/column bodies and
+    revalidates them with ``If-None-Match`` (a 304 costs the server no build). ``transport`` is passed
+    to httpx (e.g. ``httpx.MockTransport`` in tests).
+    """
+
+    def __init__(
+        self,
+        base_url: str,
+        seed: Seed,
+        *,
+        layout: Layout = "compact",
+        ao: Ao = 4,
+        mesher: Mesher = "culled",
+        timeout: float | None = DEFAULT_TIMEOUT,
+        retries: int = 0,
+        max_retry_wait: float = 5.0,
+        cache_size: int = 0,
+        headers: dict[str, str] | None = None,
+        transport: httpx.BaseTransport | None = None,
+        trust_env: bool = True,
+    ) -> None:
+        self.config = ClientConfig(
+            base_url,
+            seed,
+            layout=layout,
+            ao=ao,
+            mesher=mesher,
+            timeout=timeout,
+            retries=retries,
+            max_retry_wait=max_retry_wait,
+            cache_size=cache_size,
+        )
+        self._http = httpx.Client(
+            base_url=self.config.base_url,
+            timeout=timeout,
+            headers=headers,
+            transport=transport,
+            trust_env=trust_env,
+        )
+
+    # -- lifecycle ----------------------------------------------------------------------------
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    # -- plumbing -----------------------------------------------------------------------------
+    def _send(
+        self, spec: RequestSpec, *, stream: bool = False, headers: dict[str, str] | None = None
+    ) -> httpx.Response:
+        """Send ``spec``; return a response with a status below 400 (304 included), else raise,
+        after retrying 503/429 as configured."""
+        attempt = 0
+        while True:
+            request = self._http.build_request(
+                spec.method, spec.path, params=spec.params, json=spec.json, headers=headers
+            )
+            try:
+                response = self._http.send(request, stream=stream)
+                if response.status_code < 400:
+                    return response
+                body = response.read()
+            except httpx.HTTPError as exc:
+                raise map_httpx_error(exc) from exc
+            response.close()
+            error = error_for_status(response.status_code, body, response.headers, str(request.url))
+            delay = self.config.retry.delay(error, attempt)
+            if delay is None:
+                raise error
+            time.sleep(delay)
+            attempt += 1
+
+    def _get_bytes(self, spec: RequestSpec) -> bytes:
+        cache = self.config.cache
+        key = cache_key(spec.path, spec.params)
+        response = self._send(spec, headers=cache.headers(key))
+        if response.status_code == 304:
+            cached = cache.get(key)
+            if cached is not None:
+                return cached
+            response = self._send(spec)  # evicted meanwhile: ask again without a validator
+        if response.status_code != 200:
+            raise ProtocolError("status", f"unexpected status {response.status_code} for {spec.path}")
+        cache.put(key, response.headers.get("etag"), response.content)
+        return response.content
+
+    def _get_json(self, spec: RequestSpec) -> Any:
+        data = self._get_bytes(spec)
+        try:
+            return json.loads(data)
+        except ValueError as exc:
+            raise ProtocolError("json", f"{spec.path} did not answer JSON: {exc}") from None
+
+    # -- single requests ----------------------------------------------------------------------
+    def info(self) -> dict[str, Any]:
+        """``GET /v1/info``: versions, chunk geometry, coordinate ranges, options and limits."""
+        data = self._get_json(RequestSpec("GET", "/v1/info"))
+        if not isinstance(data, dict):
+            raise ProtocolError("info", "not a JSON object")
+        return data
+
+    def blocks(self) -> list[BlockInfo]:
+        """``GET /v1/blocks``: the block registry (id, name, colour, render class) for palettes."""
+        return parse_blocks(self._get_json(RequestSpec("GET", "/v1/blocks")))
+
+    def column(self, x: int, z: int) -> ColumnInfo:
+        """Biome, surface height and climate of world column (x, z) (voxel coordinates)."""
+        return parse_column(self._get_json(self.config.column_request(x, z)))
+
+    def get_mesh_bytes(
+        self,
+        cx: int,
+        cy: int,
+        cz: int,
+        *,
+        layout: Layout | None = None,
+        ao: Ao | None = None,
+        mesher: Mesher | None = None,
+    ) -> bytes:
+        """The encoded mesh of a chunk (wire format v1), byte-identical to ``World(seed).chunk_mesh``."""
+        return self._get_bytes(self.config.mesh_request(coord_of(cx, cy, cz), self.config.opts(layout, ao, mesher)))
+
+    def get_mesh(
+        self,
+        cx: int,
+        cy: int,
+        cz: int,
+        *,
+        layout: Layout | None = None,
+        ao: Ao | None = None,
+        mesher: Mesher | None = None,
+    ) -> DecodedMesh:
+        """The decoded mesh of a chunk (numpy vertex and index arrays per sub-mesh)."""
+        coord = coord_of(cx, cy, cz)
+        opts = self.config.opts(layout, ao, mesher)
+        return check_mesh(self._get_bytes(self.config.mesh_request(coord, opts)), coord, opts)
+
+    def get_voxels_bytes(self, cx: int, cy: int, cz: int, padding: int = 1) -> bytes:
+        """The encoded block ids of a chunk (wire format v1 voxel payload)."""
+        return self._get_bytes(self.config.voxels_request(coord_of(cx, cy, cz), padding))
+
+    def get_voxels(self, cx: int, cy: int, cz: int, padding: int = 1) -> npt.NDArray[np.uint8]:
+        """Block ids ``uint8[E, E, E]`` indexed ``[x, y, z]``, ``E = 32 + 2 * padding`` (as
+        ``World(seed).chunk_voxels``)."""
+        coord = coord_of(cx, cy, cz)
+        return decode_voxel_payload(self._get_bytes(self.config.voxels_request(coord, padding)), coord, padding)
+
+    # -- streams ------------------------------------------------------------------------------
+    def _stream(self, spec: StreamSpec, convert: Callable[[Frame], T]) -> ChunkStream[T]:
+        return ChunkStream(lambda: self._send(spec.request, stream=True), convert)
+
+    @staticmethod
+    def _decoder(opts: MeshOptions) -> Callable[[Frame], tuple[ChunkCoord, DecodedMesh]]:
+        return lambda f: (f.coord, check_mesh(f.payload, f.coord, opts))
+
+    @staticmethod
+    def _raw(f: Frame) -> tuple[ChunkCoord, bytes]:
+        return f.coord, f.payload
+
+    def stream_region(
+        self,
+        cx: int,
+        cy: int,
+        cz: int,
+        radius: int,
+        *,
+        vradius: int | None = None,
+        direction: Direction | None = None,
+        layout: Layout | None = None,
+        ao: Ao | None = None,
+        mesher: Mesher | None = None,
+    ) -> ChunkStream[tuple[ChunkCoord, DecodedMesh]]:
+        """Every chunk of the view region around chunk (cx, cy, cz), nearest first (biased towards
+        ``direction`` when given), decoded: ``GET /v1/worlds/{seed}/stream``."""
+        opts = self.config.opts(layout, ao, mesher)
+        spec = self.config.region_stream(coord_of(cx, cy, cz), radius, vradius, direction, opts)
+        return self._stream(spec, self._decoder(opts))
+
+    def stream_region_raw(
+        self,
+        cx: int,
+        cy: int,
+        cz: int,
+        radius: int,
+        *,
+        vradius: int | None = None,
+        direction: Direction | None = None,
+        layout: Layout | None = None,
+        ao: Ao | None = None,
+        mesher: Mesher | None = None,
+    ) -> ChunkStream[tuple[ChunkCoord, bytes]]:
+        """As :meth:`stream_region`, yielding the encoded mesh payloads undecoded."""
+        opts = self.config.opts(layout, ao, mesher)
+        return self._stream(
+            self.config.region_stream(coord_of(cx, cy, cz), radius, vradius, direction, opts), self._raw
+        )
+
+    def stream_chunks(
+        self,
+        coords: Iterable[Sequence[int]],
+        *,
+        centre: Sequence[int] | None = None,
+        direction: Direction | None = None,
+        layout: Layout | None = None,
+        ao: Ao | None = None,
+        mesher: Mesher | None = None,
+    ) -> ChunkStream[tuple[ChunkCoord, DecodedMesh]]:
+        """An explicit list of chunks (``POST .../stream``), each once; nearest first from ``centre``
+        when given, else in list order."""
+        opts = self.config.opts(layout, ao, mesher)
+        return self._stream(self.config.list_stream(coords, centre, direction, opts), self._decoder(opts))

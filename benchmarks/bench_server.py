@@ -2,6 +2,7 @@
 
 1. raw pool build rate: distinct surface chunks (compact mesh) built by a WorkerPool directly;
 2. cold HTTP rate: other distinct surface chunks of the same area over HTTP (target >= 80% of 1.);
+   1. and 2. alternate in short rounds (the machine is shared: load drifts between phases);
 3. cached hits/s of one compact mesh on one uvicorn process (target >= 5,000 req/s), with wrk;
 4. time to the last frame of a radius-6 HTTP stream, cold (nothing cached) and warm (all cached).
 
@@ -22,6 +23,7 @@ import re
 import shutil
 import signal
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -49,10 +51,10 @@ end
 """
 
 
-def surface_coords(parity: int, n: int) -> list[tuple[int, int, int]]:
-    """Distinct chunks at cy=0 (the surface layer over most of the world), x of one parity."""
+def surface_coords(parity: int, n: int, x0: int = 0) -> list[tuple[int, int, int]]:
+    """Distinct chunks at cy=0 (the surface layer over most of the world) from x0 on, x of one parity."""
     out = []
-    x = parity
+    x = x0 + parity
     while len(out) < n:
         for z in range(-50, 50):
             out.append((x, 0, z))
@@ -66,30 +68,48 @@ def pct(values: list[float], q: float) -> float:
 
 
 # -- 1. raw pool -------------------------------------------------------------------------------
-async def raw_pool_rate(workers: int, n: int) -> dict[str, float]:
-    from server import worker
-    from server.pool import WorkerPool
-    from worldgen.seeds import seed_to_int
+class RawPool:
+    """A WorkerPool in its own event loop, kept open across the interleaved rounds."""
 
-    seed = seed_to_int(SEED)
-    coords = surface_coords(0, n)
-    pool = WorkerPool(workers, queue_limit=n + 1, job_timeout=120.0)
-    await pool.start()
-    try:
+    def __init__(self, workers: int) -> None:
+        from server.pool import WorkerPool
+        from worldgen.seeds import seed_to_int
+
+        self.seed = seed_to_int(SEED)
+        self.loop = asyncio.new_event_loop()
+        self.pool = WorkerPool(workers, queue_limit=1_000_000, job_timeout=300.0)
+        self.loop.run_until_complete(self._start())
+
+    async def _start(self) -> None:
+        await self.pool.start()
         deadline = time.monotonic() + 180
-        while not pool.ready:
+        while not self.pool.ready:
             if time.monotonic() > deadline:
-                raise RuntimeError("the pool workers did not warm up (see their initializer errors)")
+                raise RuntimeError("the pool workers did not warm up (see their errors)")
             await asyncio.sleep(0.05)
+
+    def burst(self, coords: list[tuple[int, int, int]]) -> dict[str, float]:
+        return self.loop.run_until_complete(self._burst(coords))
+
+    async def _burst(self, coords: list[tuple[int, int, int]]) -> dict[str, float]:
+        from server import worker
+
         t0 = time.perf_counter()
         results = await asyncio.gather(
-            *(pool.run(c, worker.build_mesh, seed, c, "compact", 4, "culled") for c in coords)
+            *(self.pool.run(c, worker.build_mesh, self.seed, c, "compact", 4, "culled") for c in coords)
         )
         dt = time.perf_counter() - t0
-    finally:
-        await pool.close()
-    total = sum(len(data) for data, _ in results)
-    return {"chunks": n, "seconds": dt, "chunks_per_s": n / dt, "mean_bytes": total / n}
+        total = sum(len(data) for data, _ in results)
+        return {
+            "chunks": len(coords),
+            "seconds": dt,
+            "chunks_per_s": len(coords) / dt,
+            "mean_bytes": total / len(coords),
+        }
+
+    def close(self) -> None:
+        self.loop.run_until_complete(self.pool.close())
+        self.loop.close()
 
 
 # -- the server --------------------------------------------------------------------------------
@@ -156,8 +176,9 @@ def wrk(
 
 
 # -- 2. cold HTTP ------------------------------------------------------------------------------
-def cold_http_rate(url: str, n_paths: int, duration: float, connections: int) -> dict[str, float]:
-    paths = [f"/v1/worlds/{SEED}/chunks/{x}/{y}/{z}/mesh" for x, y, z in surface_coords(1, n_paths)]
+def cold_http_rate(url: str, coords: list[tuple[int, int, int]], duration: float, connections: int) -> dict[str, float]:
+    paths = [f"/v1/worlds/{SEED}/chunks/{x}/{y}/{z}/mesh" for x, y, z in coords]
+    n_paths = len(paths)
     with tempfile.TemporaryDirectory() as tmp:
         plist = Path(tmp) / "paths.txt"
         plist.write_text("\n".join(paths) + "\n")
@@ -257,9 +278,10 @@ async def streams(url: str, radius: int, cold: int, warm: int) -> dict[str, Any]
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
-    ap.add_argument("--raw-chunks", type=int, default=3000)
-    ap.add_argument("--cold-seconds", type=float, default=6.0)
-    ap.add_argument("--cold-paths", type=int, default=20000)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--raw-chunks", type=int, default=1500, help="chunks per raw round")
+    ap.add_argument("--cold-seconds", type=float, default=2.0, help="seconds per cold HTTP round")
+    ap.add_argument("--cold-paths", type=int, default=6000, help="distinct paths per cold HTTP round")
     ap.add_argument("--cold-connections", type=int, default=8)
     ap.add_argument("--hit-seconds", type=float, default=5.0)
     ap.add_argument("--hit-connections", type=int, default=32)
@@ -270,21 +292,41 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     if a.quick:
-        a.raw_chunks, a.cold_seconds, a.hit_seconds, a.cold_streams, a.warm_streams = 100, 2, 2, 1, 2
+        a.rounds, a.raw_chunks, a.hit_seconds, a.cold_streams, a.warm_streams = 2, 300, 2, 1, 2
 
     fig: dict[str, Any] = {"workers": a.workers, "cpus": os.cpu_count(), "wrk": bool(WRK)}
-    fig["raw_pool"] = asyncio.run(raw_pool_rate(a.workers, a.raw_chunks))
-    print(
-        f"raw pool: {fig['raw_pool']['chunks_per_s']:.0f} chunks/s "
-        f"({a.raw_chunks} surface chunks, mean {fig['raw_pool']['mean_bytes'] / 1024:.0f} KiB)",
-        flush=True,
-    )
+    # Raw and cold HTTP alternate in short rounds on fresh chunks of the same area (raw: even x, HTTP:
+    # odd x), so that load from other users of the machine hits both alike; the ratio is the median of
+    # the per-round ratios.
+    span = 2 * max(a.raw_chunks, a.cold_paths) // 100 + 2  # x columns per round (100 chunks each)
+    raw = RawPool(a.workers)
     proc, url = start_server(a.workers)
     try:
-        fig["cold_http"] = cold_http_rate(url, a.cold_paths, a.cold_seconds, a.cold_connections)
-        ratio = fig["cold_http"]["chunks_per_s"] / fig["raw_pool"]["chunks_per_s"]
-        fig["cold_http"]["ratio_to_raw"] = ratio
-        print(f"cold HTTP: {fig['cold_http']['chunks_per_s']:.0f} chunks/s = {ratio:.0%} of raw", flush=True)
+        rounds = []
+        for i in range(a.rounds):
+            r = raw.burst(surface_coords(0, a.raw_chunks, i * span))
+            h = cold_http_rate(url, surface_coords(1, a.cold_paths, i * span), a.cold_seconds, a.cold_connections)
+            rounds.append(
+                {"raw": r["chunks_per_s"], "http": h["chunks_per_s"], "ratio": h["chunks_per_s"] / r["chunks_per_s"]}
+            )
+            print(
+                f"round {i + 1}: raw {r['chunks_per_s']:.0f}, cold HTTP {h['chunks_per_s']:.0f} chunks/s "
+                f"({rounds[-1]['ratio']:.0%}), mean {r['mean_bytes'] / 1024:.0f} KiB",
+                flush=True,
+            )
+        raw.close()
+        fig["rounds"] = rounds
+        fig["raw_pool"] = {"chunks_per_s": statistics.median(x["raw"] for x in rounds)}
+        fig["cold_http"] = {
+            "chunks_per_s": statistics.median(x["http"] for x in rounds),
+            "ratio_to_raw": statistics.median(x["ratio"] for x in rounds),
+            "connections": a.cold_connections,
+        }
+        print(
+            f"raw pool: {fig['raw_pool']['chunks_per_s']:.0f} chunks/s; cold HTTP: "
+            f"{fig['cold_http']['chunks_per_s']:.0f} chunks/s; median ratio {fig['cold_http']['ratio_to_raw']:.0%}",
+            flush=True,
+        )
         path, size = median_surface_chunk(url)
         fig["hits"] = {"path": path, "bytes": size, **cached_hits(url, path, a.hit_seconds, a.hit_connections)}
         for enc in ("identity", "zstd"):

@@ -99,6 +99,7 @@ class WorkerPool:
         start_method: str = "spawn",
         on_restart: Callable[[], None] | None = None,
         prefetch: int = 1,
+        target: Callable[..., None] = worker.serve,
     ) -> None:
         if workers < 1:
             raise ValueError("workers must be >= 1")
@@ -118,6 +119,7 @@ class WorkerPool:
             else multiprocessing.get_context("spawn")
         )
         self._on_restart = on_restart
+        self._target = target
         self._jobs: dict[Hashable, _Job] = {}
         self._pending: collections.OrderedDict[Hashable, _Job] = collections.OrderedDict()
         self._workers: list[_Worker] = []
@@ -145,7 +147,7 @@ class WorkerPool:
         assert self._loop is not None
         parent, child = self._ctx.Pipe(duplex=True)
         process = self._ctx.Process(
-            target=worker.serve,
+            target=self._target,
             args=(child, self._build_delay, self._cache_dir),
             name="worldgen-worker",
             daemon=True,

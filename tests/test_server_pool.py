@@ -155,3 +155,27 @@ def test_dead_worker_restarts_the_pool(h: Harness) -> None:
         assert await pool.run("after-crash", worker.sleep_job, 0.0) == (b"", ())
 
     h.run(go())
+
+
+def _broken_worker(conn: Any, build_delay: float, numba_cache_dir: str | None) -> None:
+    """A worker whose warm-up fails: it exits before it is ever ready."""
+    raise SystemExit(1)
+
+
+def test_workers_dying_during_warm_up_back_off_and_jobs_do_not_hang() -> None:
+    async def go() -> None:
+        pool = WorkerPool(1, queue_limit=4, job_timeout=1.0, target=_broken_worker)
+        await pool.start()
+        try:
+            t0 = time.monotonic()
+            with pytest.raises(BuildTimeout):
+                await pool.run("never", worker.sleep_job, 0.0)
+            assert time.monotonic() - t0 < 2.0
+            await asyncio.sleep(1.0)
+            assert not pool.ready
+            # ~2 s of a worker that dies at once: replaced after 0.5 s, 1 s, ... not in a tight loop.
+            assert 1 <= pool.restarts <= 4
+        finally:
+            await pool.close()
+
+    asyncio.run(go())

@@ -76,6 +76,7 @@ class _Worker:
     jobs: collections.OrderedDict[int, _Job] = field(default_factory=collections.OrderedDict)
     inbuf: bytearray = field(default_factory=bytearray)
     outbuf: bytearray = field(default_factory=bytearray)
+    writing: bool = False
 
 
 def _library_error(exc: worker.RemoteError) -> Exception:
@@ -279,9 +280,11 @@ class WorkerPool:
         except OSError:  # the worker is gone: _on_exit hands its jobs out again
             return
         del w.outbuf[:n]
-        if w.outbuf:
+        if w.outbuf and not w.writing:
+            w.writing = True
             self._loop.add_writer(w.conn.fileno(), self._flush, w)
-        else:
+        elif not w.outbuf and w.writing:
+            w.writing = False
             self._loop.remove_writer(w.conn.fileno())
 
     def _read(self, w: _Worker) -> bool:

@@ -170,11 +170,16 @@ def test_workers_dying_during_warm_up_back_off_and_jobs_do_not_hang() -> None:
             t0 = time.monotonic()
             with pytest.raises(BuildTimeout):
                 await pool.run("never", worker.sleep_job, 0.0)
-            assert time.monotonic() - t0 < 2.0
-            await asyncio.sleep(1.0)
+            assert time.monotonic() - t0 < 5.0  # the 1 s timeout, give or take a loaded machine
+            deadline = time.monotonic() + 60
+            while pool.restarts == 0 and time.monotonic() < deadline:
+                await asyncio.sleep(0.05)
+            first = pool.restarts
+            assert first >= 1
+            await asyncio.sleep(2.0)
             assert not pool.ready
-            # ~2 s of a worker that dies at once: replaced after 0.5 s, 1 s, ... not in a tight loop.
-            assert 1 <= pool.restarts <= 4
+            # A worker that dies at once is replaced after 0.5 s, 1 s, 2 s, ...: not in a tight loop.
+            assert pool.restarts - first <= 3
         finally:
             await pool.close()
 

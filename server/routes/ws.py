@@ -119,6 +119,8 @@ def parse_message(text: str, settings: Settings, opts: MeshOptions, window: int)
         msg = json.loads(text)
     except ValueError as exc:
         raise ProtocolError(Close.INVALID_JSON, None, f"not valid JSON: {exc}") from None
+    except RecursionError:  # e.g. 2,000 nested arrays: fits the size limit, overflows json's recursion
+        raise ProtocolError(Close.POLICY, None, "JSON nested too deeply") from None
     if not isinstance(msg, dict):
         raise ProtocolError(Close.POLICY, None, 'a message must be a JSON object with a "type"')
     kind = msg.get("type")

@@ -12,6 +12,7 @@ dockerd / docker-compose / debootstrap missing: scripts/install-system-deps inst
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
@@ -90,8 +91,27 @@ class Engine:
 
 
 @pytest.fixture(scope="module")
-def engine() -> Iterator[Engine]:
+def engine_lock() -> Iterator[None]:
+    """One docker test run per machine at a time: the engines would share bridges and the cache."""
     CACHE.mkdir(parents=True, exist_ok=True)
+    with open(CACHE / "lock", "w") as lock:
+        deadline = time.monotonic() + 900
+        while True:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    pytest.fail(f"another docker test run held {CACHE / 'lock'} for 15 minutes")
+                time.sleep(2)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+@pytest.fixture(scope="module")
+def engine(engine_lock: None) -> Iterator[Engine]:
     state = Path(subprocess.run(["mktemp", "-d", "/tmp/wgdock.XXXXXX"], capture_output=True, text=True,
                                 check=True).stdout.strip())
     env = {**os.environ, "WORLDGEN_DOCKER_DATA": str(CACHE / "data-root"), "WORLDGEN_DOCKER_CACHE": str(CACHE)}
@@ -127,6 +147,9 @@ def images(engine: Engine) -> Engine:
     start = time.monotonic()
     engine.run(str(ROOT / "scripts/docker-build"), "--base", BASE_IMAGE, timeout=600)
     engine.timings["image build"] = time.monotonic() - start
+    # keep the reused data root bounded: images replaced by this build, build cache older than a week
+    engine.docker("image", "prune", "-f", check=False)
+    engine.docker("builder", "prune", "-f", "--filter", "until=168h", check=False)
     return engine
 
 

@@ -17,6 +17,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -262,7 +263,7 @@ def _metric(server: RunningServer, name: str) -> float:
 
 @pytest.fixture
 def replicas(redis_server: RedisServer) -> Iterator[tuple[RunningServer, RunningServer]]:
-    settings = {"workers": 1, "redis_url": redis_server.url, "redis_timeout": 0.2,
+    settings: dict[str, Any] = {"workers": 1, "redis_url": redis_server.url, "redis_timeout": 0.2,
                 "redis_failure_threshold": 3, "redis_cooldown": 60.0}
     a = start_server(**settings)
     try:

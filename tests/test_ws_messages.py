@@ -69,12 +69,15 @@ def test_any_json_parses_or_is_refused_with_a_close_code(value: Any) -> None:
 @settings(max_examples=500, deadline=None)
 @given(position_like)
 def test_message_shaped_objects_parse_or_name_the_bad_field(msg: dict[str, Any]) -> None:
-    result = check(json.dumps(msg))
+    text = json.dumps(msg)
+    result = check(text)
     if isinstance(result, Position):
         assert 0 <= result.region.radius <= SETTINGS.max_radius
         assert 1 <= result.window <= SETTINGS.ws_max_window
     elif isinstance(result, ProtocolError):
-        assert result.code == Close.POLICY
+        # huge generated integers can push the message over the size limit, refused before parsing
+        too_big = len(text.encode()) > SETTINGS.ws_max_message_bytes
+        assert result.code == (Close.TOO_BIG if too_big else Close.POLICY)
 
 
 def test_a_valid_position_keeps_unspecified_options_and_window() -> None:

@@ -35,6 +35,8 @@ def srv() -> Iterator[RunningServer]:
         keep_alive_timeout=KEEP_ALIVE,
         stream_send_timeout=STALL,
         cache_bytes=CACHE_BYTES,
+        max_radius=32,
+        stream_max_chunks=500,
     ) as running:
         yield running
 
@@ -209,3 +211,21 @@ def test_the_response_cache_stays_within_its_byte_budget(srv: RunningServer) -> 
     assert total > 2 * CACHE_BYTES  # more was served than fits: the cache evicted
     cache = srv.app.state.cache
     assert 0 < cache.nbytes <= CACHE_BYTES
+
+
+def test_a_region_larger_than_stream_max_chunks_is_refused(srv: RunningServer) -> None:
+    """radius 10 x vradius 4 is about 2,800 chunks, over stream_max_chunks (500 here): refused before
+    anything is built, on the HTTP stream (422) and on the WebSocket (1008), both naming radius."""
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    params = {"cx": 0, "cy": 0, "cz": 0, "radius": 10, "vradius": 4}
+    r = httpx.get(srv.url + "/v1/worlds/big/stream", params=params, timeout=10)
+    assert r.status_code == 422 and r.json()["field"] == "radius", r.text
+    assert httpx.get(srv.url + "/v1/worlds/big/stream", params={**params, "radius": 3}, timeout=30).status_code == 200
+    with connect(srv.url.replace("http://", "ws://") + "/v1/worlds/big/ws", open_timeout=5) as ws:
+        ws.send(json.dumps({"type": "position", **params}))
+        error = json.loads(ws.recv(timeout=5))
+        assert error["code"] == 1008 and error["field"] == "radius", error
+        with pytest.raises(ConnectionClosed):
+            ws.recv(timeout=5)

@@ -19,7 +19,10 @@ from urllib.parse import parse_qsl
 
 from starlette.types import ASGIApp, Receive, Scope, Send
 
-from worldgen.coords import check_chunk_coord
+from worldgen.coords import CHUNK_X_RANGE as _X
+from worldgen.coords import CHUNK_Y_RANGE as _Y
+from worldgen.coords import CHUNK_Z_RANGE as _Z
+from worldgen.coords import ChunkCoord
 from worldgen.errors import WorldgenError
 from worldgen.seeds import MAX_SEED_TEXT, seed_to_int
 
@@ -89,10 +92,10 @@ class ChunkFastPath:
         seed = _seed(parts[3])
         if seed is None or not all(_INT.fullmatch(p) for p in parts[5:8]):
             return False
-        try:
-            coord = check_chunk_coord(int(parts[5]), int(parts[6]), int(parts[7]))
-        except WorldgenError:
-            return False
+        cx, cy, cz = int(parts[5]), int(parts[6]), int(parts[7])
+        if not (_X[0] <= cx <= _X[1] and _Y[0] <= cy <= _Y[1] and _Z[0] <= cz <= _Z[1]):
+            return False  # the routes answer 422 naming the coordinate
+        coord = ChunkCoord(cx, cy, cz)
         padding = 1
         opts = MeshOptions()
         if kind == "mesh":

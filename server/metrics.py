@@ -79,6 +79,7 @@ class MetricsMiddleware:
     def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
         self.app = app
         self.metrics = metrics
+        self._children: dict[tuple[str, str, int], Any] = {}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -97,6 +98,10 @@ class MetricsMiddleware:
         finally:
             route: Any = scope.get("route")
             template = getattr(route, "path", None) or scope.get("route_template") or "<unmatched>"
-            self.metrics.request_seconds.labels(scope["method"], template, str(status[0])).observe(
-                time.perf_counter() - start
-            )
+            key = (scope["method"], template, status[0])
+            child = self._children.get(key)
+            if child is None:  # labels() costs a few us; the label sets are few (route templates)
+                child = self._children[key] = self.metrics.request_seconds.labels(
+                    scope["method"], template, str(status[0])
+                )
+            child.observe(time.perf_counter() - start)

@@ -107,6 +107,7 @@ class ChunkService:
         self._gzip_level = gzip_level
         self._zstd_level = zstd_level
         self._versions = _versions()
+        self._children: dict[tuple[int, str], Any] = {}
 
     # -- identity -----------------------------------------------------------------------------
     def _etag(self, *key: object) -> str:
@@ -153,9 +154,9 @@ class ChunkService:
     async def _get(self, kind: str, etag: str, fn: Any, *args: Any) -> Body:
         body = self._cache.get(etag)
         if body is not None:
-            self._metrics.cache_hits.labels(kind).inc()
+            self._child(self._metrics.cache_hits, kind).inc()
             return body
-        self._metrics.cache_misses.labels(kind).inc()
+        self._child(self._metrics.cache_misses, kind).inc()
         if self._shared is not None:  # second level, shared by replicas (None when Redis fails)
             shared = await self._shared.get(etag)
             if shared is not None:
@@ -164,12 +165,20 @@ class ChunkService:
                 return body
         data, timings = await self._pool.run(etag, fn, *args)
         for stage, seconds in timings:
-            self._metrics.build_seconds.labels(stage).observe(seconds)
+            self._child(self._metrics.build_seconds, stage).observe(seconds)
         body = Body(data, etag)
         self._cache.put(body)
         if self._shared is not None:
             await self._shared.put(etag, data)
         return body
+
+    def _child(self, metric: Any, label: str) -> Any:
+        """``metric.labels(label)``, memoised (labels() costs a few us per call on the hot path)."""
+        key = (id(metric), label)
+        child = self._children.get(key)
+        if child is None:
+            child = self._children[key] = metric.labels(label)
+        return child
 
     async def encoded(self, body: Body, encoding: Encoding) -> bytes:
         """``body`` in a content coding; each variant is computed once (off the loop) and cached."""

@@ -229,3 +229,13 @@ def test_a_region_larger_than_stream_max_chunks_is_refused(srv: RunningServer) -
         assert error["code"] == 1008 and error["field"] == "radius", error
         with pytest.raises(ConnectionClosed):
             ws.recv(timeout=5)
+
+
+def test_info_reports_the_limits_in_force(srv: RunningServer) -> None:
+    limits = httpx.get(srv.url + "/v1/info", timeout=10).json()["limits"]
+    assert limits["request_read_timeout_seconds"] == READ_TIMEOUT
+    assert limits["keep_alive_timeout_seconds"] == KEEP_ALIVE
+    assert limits["send_timeout_seconds"] == STALL
+    assert limits["stream_max_chunks"] == 500 and limits["max_radius"] == 32
+    assert limits["max_header_bytes"] == srv.settings.max_header_bytes
+    assert limits["cache_bytes"] == CACHE_BYTES

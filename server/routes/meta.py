@@ -102,6 +102,20 @@ async def get_info(request: Request, settings: SettingsDep) -> dict[str, Any]:
             "job_timeout_seconds": settings.job_timeout,
             "workers": settings.workers,
             "cache_bytes": settings.cache_bytes,
+            # streams, WebSockets and connections (docs/reliability.md has them all in one table)
+            "stream_max_chunks": settings.stream_max_chunks,
+            "stream_max_coords": settings.stream_max_coords,
+            "stream_max_body_bytes": settings.stream_max_body_bytes,
+            "max_streams_per_client": settings.max_streams_per_client,
+            "max_ws_per_client": settings.max_ws_per_client,
+            "ws_max_message_bytes": settings.ws_max_message_bytes,
+            "ws_max_window": settings.ws_max_window,
+            "ws_idle_timeout_seconds": settings.ws_idle_timeout,
+            "send_timeout_seconds": settings.stream_send_timeout,
+            "request_read_timeout_seconds": settings.request_read_timeout,
+            "keep_alive_timeout_seconds": settings.keep_alive_timeout,
+            "max_header_bytes": settings.max_header_bytes,
+            "max_headers": settings.max_headers,
         },
     }
 

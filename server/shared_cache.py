@@ -80,6 +80,10 @@ class CircuitBreaker:
         self._probing = True
         return True
 
+    def release(self) -> None:
+        """Give the probe back unused (its call was cancelled), so the next call may probe."""
+        self._probing = False
+
     def success(self) -> None:
         self._failures = 0
         self._opened_at = None
@@ -180,6 +184,7 @@ class SharedCache:
             async with asyncio.timeout(self.timeout):
                 result = await make()
         except asyncio.CancelledError:
+            self.breaker.release()  # a cancelled probe must not leave the breaker half-open forever
             raise
         except Exception as exc:  # any Redis, socket or timeout error: behave as a miss
             trips = self.breaker.trips

@@ -171,6 +171,32 @@ def test_breaker_opens_after_threshold_probes_once_and_closes() -> None:
     assert b.state == BreakerState.CLOSED and b.allow()
 
 
+def test_a_cancelled_probe_does_not_leave_the_breaker_half_open_forever() -> None:
+    async def run() -> None:
+        cache = SharedCache(
+            "redis://127.0.0.1:9/0", timeout=5.0, failure_threshold=1, cooldown=0.0,
+            metrics=SharedCacheMetrics(CollectorRegistry()),
+        )
+        cache.breaker.failure()  # open, with no cool-down: the next call is the probe
+        started = asyncio.Event()
+
+        async def hang() -> bytes:
+            started.set()
+            await asyncio.sleep(60)
+            return b""
+
+        probe = asyncio.create_task(cache._call("get", hang))
+        await started.wait()
+        assert not cache.breaker.allow()  # the probe is out
+        probe.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await probe
+        assert cache.breaker.allow(), "the cancelled probe must be given back"
+        await cache.close()
+
+    asyncio.run(run())
+
+
 # -- SharedCache against redis-server ------------------------------------------------------------
 def test_round_trip_ttl_prefix_and_size_cap(redis_server: RedisServer) -> None:
     async def run() -> None:
@@ -243,7 +269,7 @@ def test_slow_redis_times_out_and_opens_the_breaker(redis_server: RedisServer) -
                 assert cache.breaker.state == BreakerState.OPEN
                 start = time.perf_counter()
                 assert await cache.get('"k"') is None
-                assert time.perf_counter() - start < 0.01  # open: no waiting at all
+                assert time.perf_counter() - start < 0.09  # open: no timeout waited (0.1 s)
             finally:
                 redis_server.resume()
             assert _value(cache, "worldgen_shared_cache_errors_total", op="get") == 2

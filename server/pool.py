@@ -222,7 +222,9 @@ class WorkerPool:
             raise WorkerCrashed("the worker pool is not running", 1.0)
         job = self._jobs.get(key)
         if job is None:
-            if self.running() >= self.slots and len(self._pending) >= self.queue_limit:
+            # Bounded by total capacity, so the queue stays bounded while workers warm up or are
+            # being replaced too (then fewer slots are running and more jobs wait).
+            if self.running() + len(self._pending) >= self.capacity:
                 raise Overloaded(
                     f"the build queue is full ({self.queue_limit} jobs waiting); retry later",
                     self.retry_after(),
@@ -243,6 +245,8 @@ class WorkerPool:
             if job.waiters == 0 and not job.started and not job.future.done():
                 self._pending.pop(key, None)
                 self._jobs.pop(key, None)
+                if job.timer is not None:
+                    job.timer.cancel()
                 job.future.cancel()
             raise
 
@@ -346,7 +350,10 @@ class WorkerPool:
             del self._pending[job.key]
         self._finish(job, exc=BuildTimeout(f"the chunk build took longer than {self.job_timeout:g} s", 1.0))
         for w in self._workers:
-            if any(j is job for j in w.jobs.values()) and w.process.is_alive():
+            # Only the job a worker is running (its first) can be stuck; one that timed out while
+            # waiting in a worker's second slot just finishes late and its result is dropped.
+            running = next(iter(w.jobs.values()), None)
+            if running is job and w.process.is_alive():
                 w.process.kill()  # _on_exit replaces it and hands out the jobs behind this one
 
     def _finish(self, job: _Job, *, result: Any = None, exc: BaseException | None = None) -> None:

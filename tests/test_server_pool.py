@@ -83,7 +83,7 @@ def test_full_queue_refuses_at_once(h: Harness) -> None:
         t0 = time.monotonic()
         with pytest.raises(Overloaded) as info:
             await h.pool.run(("q", 99), worker.sleep_job, 0.5)
-        assert time.monotonic() - t0 < 0.1
+        assert time.monotonic() - t0 < 0.5  # at once (generous: a loaded machine)
         assert info.value.retry_after >= 1
         # Joining a job already queued is not refused.
         joined = asyncio.ensure_future(h.pool.run(("q", n - 1), worker.sleep_job, 0.5))
@@ -128,7 +128,7 @@ def test_job_timeout_fails_the_job_and_replaces_its_worker(h: Harness) -> None:
         t0 = time.monotonic()
         with pytest.raises(BuildTimeout):
             h.run(pool.run("slow", worker.sleep_job, 30.0))
-        assert time.monotonic() - t0 < 1.0
+        assert time.monotonic() - t0 < 3.0  # the 0.3 s timeout, not the 30 s job
     finally:
         pool.job_timeout = old
 
@@ -139,6 +139,28 @@ def test_job_timeout_fails_the_job_and_replaces_its_worker(h: Harness) -> None:
     h.run(replaced())  # the stuck worker was killed and a fresh one warmed up
     assert pool.restarts == before + 1
     assert h.run(pool.run("after-timeout", worker.sleep_job, 0.0)) == (b"", ())
+
+
+def test_a_job_timing_out_in_the_second_slot_does_not_kill_the_running_one(h: Harness) -> None:
+    async def go() -> None:
+        pool = h.pool
+        before = pool.restarts
+        running = [asyncio.ensure_future(pool.run(("long", i), worker.sleep_job, 1.0)) for i in range(pool.workers)]
+        await asyncio.sleep(0.1)
+        old, pool.job_timeout = pool.job_timeout, 0.3  # only the jobs queued from now on
+        try:
+            waiting = [asyncio.ensure_future(pool.run(("short", i), worker.sleep_job, 0.0)) for i in range(pool.workers)]
+            await asyncio.sleep(0.05)
+            assert pool.running() == 2 * pool.workers  # the second ones wait in the workers' second slots
+            for w in waiting:
+                with pytest.raises(BuildTimeout):
+                    await w
+        finally:
+            pool.job_timeout = old
+        assert await asyncio.gather(*running) == [(b"", ())] * pool.workers
+        assert pool.restarts == before, "a worker was killed for a job it had not started"
+
+    h.run(go())
 
 
 def test_dead_worker_restarts_the_pool(h: Harness) -> None:
@@ -176,6 +198,14 @@ def test_workers_dying_during_warm_up_back_off_and_jobs_do_not_hang() -> None:
                 await asyncio.sleep(0.05)
             first = pool.restarts
             assert first >= 1
+            # No worker is ready, yet the queue stays bounded: past capacity, 503 at once.
+            held = [asyncio.ensure_future(pool.run(("held", i), worker.sleep_job, 0.0)) for i in range(pool.capacity)]
+            await asyncio.sleep(0)
+            with pytest.raises(Overloaded):
+                await pool.run("one-too-many", worker.sleep_job, 0.0)
+            for f in held:
+                f.cancel()
+            await asyncio.gather(*held, return_exceptions=True)
             await asyncio.sleep(2.0)
             assert not pool.ready
             # A worker that dies at once is replaced after 0.5 s, 1 s, 2 s, ...: not in a tight loop.

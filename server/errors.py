@@ -94,9 +94,19 @@ async def _validation_handler(request: Request, exc: Exception) -> JSONResponse:
     return _error(422, f"{field}: {msg}{others}" if field else msg + others, field)
 
 
+def worldgen_error_response(exc: WorldgenError) -> JSONResponse:
+    """The 422 for a library error, naming its field."""
+    return _error(422, str(exc), exc.field)
+
+
+def build_failed_response(exc: BuildFailed) -> JSONResponse:
+    log.error("chunk build failed: %s", exc)
+    return _error(500, "internal error while building the chunk", None)
+
+
 async def _worldgen_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, WorldgenError)
-    return _error(422, str(exc), exc.field)
+    return worldgen_error_response(exc)
 
 
 def unavailable_response(exc: ServiceUnavailable) -> JSONResponse:
@@ -118,8 +128,8 @@ async def _http_handler(request: Request, exc: Exception) -> JSONResponse:
 
 
 async def _failed_handler(request: Request, exc: Exception) -> JSONResponse:
-    log.error("chunk build failed: %s", exc)
-    return _error(500, "internal error while building the chunk", None)
+    assert isinstance(exc, BuildFailed)
+    return build_failed_response(exc)
 
 
 def install_error_handlers(app: FastAPI) -> None:

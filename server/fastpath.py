@@ -26,7 +26,14 @@ from worldgen.coords import ChunkCoord
 from worldgen.errors import WorldgenError
 from worldgen.seeds import MAX_SEED_TEXT, seed_to_int
 
-from .errors import Overloaded, ServiceUnavailable, unavailable_response
+from .errors import (
+    BuildFailed,
+    Overloaded,
+    ServiceUnavailable,
+    build_failed_response,
+    unavailable_response,
+    worldgen_error_response,
+)
 from .http import IMMUTABLE, etag_matches, negotiate_encoding
 from .metrics import Metrics
 from .routes.chunks import MESH_MEDIA_TYPE, MESH_ROUTE, VOXELS_MEDIA_TYPE, VOXELS_ROUTE
@@ -143,8 +150,12 @@ class ChunkFastPath:
                 self._metrics.overloaded.inc()
             await unavailable_response(exc)(scope, receive, send)
             return True
-        except Exception:  # unexpected: let the routes and their handlers answer
-            return False
+        except WorldgenError as exc:  # answered here: falling through would build the chunk again
+            await worldgen_error_response(exc)(scope, receive, send)
+            return True
+        except BuildFailed as exc:
+            await build_failed_response(exc)(scope, receive, send)
+            return True
         data = await service.encoded(body, encoding)
         self._metrics.fast_responses.inc()
         self._metrics.bytes_served.labels(encoding).inc(len(data))

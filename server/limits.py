@@ -12,12 +12,15 @@ headers were both answered 200.
 ``uvicorn.Config(http=...)``) that adds:
 
 * **request read timeout** (``request_read_timeout``): from the first byte of a request (or the
-  connection being opened) to the end of its body. Expired before a response started: ``408`` and
-  the connection is closed; while the app is reading the body: the connection is closed (the app
-  sees a disconnect). Idle time between requests is uvicorn's own ``timeout_keep_alive``.
+  connection being opened) to the end of its body, checked by one sweep timer per server (every
+  ``min(1 s, timeout / 4)``: a request expires within one interval after the timeout). Expired
+  before a response started (in the head, or while the app waits for the body): ``408`` and the
+  connection is closed (the app sees a disconnect). Idle time between requests is uvicorn's own
+  ``timeout_keep_alive``.
 * **request head limits** (``max_header_bytes`` for the request line target plus every header name
   and value, ``max_headers`` for their number): beyond either, ``431`` and the connection is closed.
-  Nothing more of that request is parsed or buffered.
+  A head still arriving is refused once more than the limit (+1 KiB) has been received, so at most
+  one read beyond the limit is ever buffered.
 * **write stall timeout** (``write_stall_timeout``): a response write that stays blocked (the client
   does not read, its TCP window is full) for longer closes the connection, so a client that never
   reads cannot keep a request task and its buffers alive. Streams and WebSockets have the same
@@ -50,6 +53,33 @@ class HttpLimits:
 _REASONS = {408: b"Request Timeout", 431: b"Request Header Fields Too Large"}
 
 
+class _Sweeper:
+    """One timer per server (not one per request): every ``interval`` it expires the connections
+    whose current request has been read for longer than the read timeout. A request costs two
+    attribute stores instead of a timer handle created and cancelled (~5% of a cache hit's cost)."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, connections: set[Any], timeout: float) -> None:
+        self.loop = loop
+        self.connections = connections
+        self.timeout = timeout
+        self.interval = min(1.0, timeout / 4)
+        self.handle: asyncio.TimerHandle | None = None
+
+    def ensure(self) -> None:
+        if self.handle is None:
+            self.handle = self.loop.call_later(self.interval, self.sweep)
+
+    def sweep(self) -> None:
+        self.handle = None
+        deadline = self.loop.time() - self.timeout
+        for conn in list(self.connections):
+            since = getattr(conn, "_read_since", None)
+            if since is not None and since <= deadline:
+                conn._read_expired()
+        if self.connections:
+            self.ensure()
+
+
 class GuardedHttpToolsProtocol(HttpToolsProtocol):
     """``HttpToolsProtocol`` with the limits of :class:`HttpLimits` (see the module docstring)."""
 
@@ -57,31 +87,25 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self._read_timer: asyncio.TimerHandle | None = None
+        self._read_since: float | None = None  # loop time the current request started arriving
         self._stall_timer: asyncio.TimerHandle | None = None
-        self._head_bytes = 0  # request target + header names and values of the current request
-        self._head_count = 0
         self._head_raw = 0  # raw bytes received while in a request head (httptools buffers them)
         self._in_head = True
         self._refused = False
+        sweeper = getattr(self.server_state, "_worldgen_sweeper", None)
+        if sweeper is None or sweeper.loop is not self.loop:
+            sweeper = _Sweeper(self.loop, self.connections, self.limits.request_read_timeout)
+            self.server_state._worldgen_sweeper = sweeper  # type: ignore[attr-defined]
+        self._sweeper: _Sweeper = sweeper
 
     # -- timers -------------------------------------------------------------------------------
-    def _arm_read(self) -> None:
-        if self._read_timer is None:
-            self._read_timer = self.loop.call_later(self.limits.request_read_timeout, self._read_expired)
-
-    def _disarm_read(self) -> None:
-        if self._read_timer is not None:
-            self._read_timer.cancel()
-            self._read_timer = None
-
     def _disarm_stall(self) -> None:
         if self._stall_timer is not None:
             self._stall_timer.cancel()
             self._stall_timer = None
 
     def _read_expired(self) -> None:
-        self._read_timer = None
+        self._read_since = None
         if self.transport is None or self.transport.is_closing():
             return
         cycle = self.cycle
@@ -101,41 +125,53 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
 
     def _refuse(self, status: int, message: str) -> None:
         self._refused = True
+        self._read_since = None
         body = json.dumps({"detail": message, "field": None}, separators=(",", ":")).encode()
         head = b"HTTP/1.1 %d %s\r\n" % (status, _REASONS[status])
         headers = b"content-type: application/json\r\ncontent-length: %d\r\nconnection: close\r\n\r\n" % len(body)
         self.transport.write(head + headers + body)
         self.transport.close()
 
+    def _too_large(self) -> None:
+        self._refuse(
+            431,
+            f"the request head is larger than {self.limits.max_header_bytes} bytes "
+            f"or has more than {self.limits.max_headers} headers",
+        )
+
     # -- protocol events ----------------------------------------------------------------------
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
         super().connection_made(transport)
-        self._arm_read()
+        self._read_since = self.loop.time()
+        self._sweeper.ensure()
 
     def connection_lost(self, exc: Exception | None) -> None:
-        self._disarm_read()
+        self._read_since = None
         self._disarm_stall()
         super().connection_lost(exc)
 
     def data_received(self, data: bytes) -> None:
         if self._refused:
             return
-        self._arm_read()  # the first bytes of a next request (no-op while one is being read)
+        if self._read_since is None:  # the first bytes of a next request
+            self._read_since = self.loop.time()
         if self._in_head:
             self._head_raw += len(data)
-        super().data_received(data)
-        # httptools hands a header to us only once it is complete: a header that never ends is
-        # caught here, after at most one read's worth of bytes beyond the limit.
-        if self._in_head and not self._refused and self._head_raw > self.limits.max_header_bytes + 1024:
-            self._too_large()
+            super().data_received(data)
+            # httptools hands a header to us only once it is complete: a header that never ends is
+            # caught here, after at most one read's worth of bytes beyond the limit.
+            if self._in_head and not self._refused and self._head_raw > self.limits.max_header_bytes + 1024:
+                self._too_large()
+        else:
+            super().data_received(data)
 
     def send_400_response(self, msg: str) -> None:
-        if self._refused:  # a limit already answered this request (the parser error is ours)
+        if self._refused:  # a limit already answered this request
             return
         super().send_400_response(msg)
 
     def handle_websocket_upgrade(self) -> None:
-        self._disarm_read()
+        self._read_since = None  # the WebSocket has its own idle timeout and size cap
         self._disarm_stall()
         super().handle_websocket_upgrade()
 
@@ -149,51 +185,29 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         super().resume_writing()
 
     # -- parser callbacks ---------------------------------------------------------------------
-    def on_message_begin(self) -> None:
-        self._head_bytes = 0
-        self._head_count = 0
-        super().on_message_begin()
-
-    def _too_large(self) -> None:
-        self._disarm_read()
-        self._refuse(
-            431,
-            f"the request head is larger than {self.limits.max_header_bytes} bytes "
-            f"or has more than {self.limits.max_headers} headers",
-        )
-
-    def _count(self, nbytes: int, fields: int) -> bool:
-        """Count part of the head; False (and the request refused) once it is over a limit."""
-        if self._refused:
-            return False
-        self._head_bytes += nbytes
-        self._head_count += fields
-        if self._head_bytes > self.limits.max_header_bytes or self._head_count > self.limits.max_headers:
-            self._too_large()
-            return False
-        return True
-
-    # After a refusal the rest of the bytes already handed to the parser are parsed, but nothing of
-    # them is kept and no request is started.
-    def on_url(self, url: bytes) -> None:
-        if self._count(len(url), 0):
-            super().on_url(url)
-
-    def on_header(self, name: bytes, value: bytes) -> None:
-        if self._count(len(name) + len(value), 1):
-            super().on_header(name, value)
-
     def on_headers_complete(self) -> None:
         self._in_head = False
-        if not self._refused:
-            super().on_headers_complete()
+        if self._refused:
+            return
+        limits = self.limits
+        # The raw count is an upper bound of the head (it may include body bytes of the same read):
+        # only a large one needs the exact size.
+        if len(self.headers) > limits.max_headers or (
+            self._head_raw > limits.max_header_bytes
+            and len(self.url) + sum(len(n) + len(v) for n, v in self.headers) > limits.max_header_bytes
+        ):
+            self._too_large()
+            return
+        super().on_headers_complete()
 
+    # After a refusal the rest of the bytes already handed to the parser are parsed, but no request
+    # is started from them.
     def on_body(self, body: bytes) -> None:
         if not self._refused:
             super().on_body(body)
 
     def on_message_complete(self) -> None:
-        self._disarm_read()
+        self._read_since = None
         self._in_head = True
         self._head_raw = 0
         if not self._refused:

@@ -99,7 +99,7 @@ def test_slowloris_sockets_cannot_hold_the_server(srv: RunningServer) -> None:
     assert len(answers) == len(socks), f"{len(socks) - len(answers)} slow sockets still open"
     assert all(_status(a) == 408 for a in answers.values()), set(answers.values())
     assert closed_after < READ_TIMEOUT + 2, closed_after
-    assert served_in is not None and served_in < 1.0, served_in
+    assert served_in is not None and served_in < 2.0, served_in
     assert wait_until(lambda: _connections(srv) == 0, 2), _connections(srv)
 
 

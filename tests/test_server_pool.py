@@ -149,7 +149,9 @@ def test_a_job_timing_out_in_the_second_slot_does_not_kill_the_running_one(h: Ha
         await asyncio.sleep(0.1)
         old, pool.job_timeout = pool.job_timeout, 0.3  # only the jobs queued from now on
         try:
-            waiting = [asyncio.ensure_future(pool.run(("short", i), worker.sleep_job, 0.0)) for i in range(pool.workers)]
+            waiting = [
+                asyncio.ensure_future(pool.run(("short", i), worker.sleep_job, 0.0)) for i in range(pool.workers)
+            ]
             await asyncio.sleep(0.05)
             assert pool.running() == 2 * pool.workers  # the second ones wait in the workers' second slots
             for w in waiting:

@@ -22,6 +22,7 @@ services:
     scale: 2
     environment:
       WORLDGEN_REDIS_URL: redis://redis:6379/0
+      WORLDGEN_FORWARDED_ALLOW_IPS: "*"  # only nginx reaches the replicas: trust its X-Forwarded-For
       WORLDGEN_WORKERS: "1"
       WORLDGEN_CACHE_BYTES: "268435456"
       WORLDGEN_LOG_LEVEL: warning

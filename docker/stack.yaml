@@ -19,6 +19,7 @@ services:
     image: ${WORLDGEN_IMAGE:-voxel-worldgen:latest}
     environment:
       WORLDGEN_REDIS_URL: redis://redis:6379/0
+      WORLDGEN_FORWARDED_ALLOW_IPS: "*"  # only nginx reaches the replicas: trust its X-Forwarded-For
       WORLDGEN_WORKERS: "1"
       WORLDGEN_CACHE_BYTES: "268435456"
       WORLDGEN_LOG_LEVEL: warning

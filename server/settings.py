@@ -29,6 +29,14 @@ class Settings(BaseSettings):
     graceful_timeout: int = Field(
         default=10, gt=0, description="Seconds open connections and streams get to finish on shutdown"
     )
+    forwarded_allow_ips: str = Field(
+        default="127.0.0.1",
+        description=(
+            "Proxies whose X-Forwarded-For names the client (comma-separated addresses or *); the per-client "
+            "stream and WebSocket limits count that address. Set it to the proxy's address (or * on a private "
+            "network) behind nginx, else every player shares the proxy's limits"
+        ),
+    )
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Origins allowed by CORS (none by default)"
     )

@@ -128,6 +128,10 @@ def test_production_config_has_no_debug_and_no_reload(monkeypatch: pytest.Monkey
     assert config.workers == 1  # one uvicorn process; parallelism is the pool
     assert config.server_header is False
     assert config.app.debug is False
+    # Only loopback proxies are trusted for X-Forwarded-For unless the deployment says otherwise.
+    assert config.proxy_headers is True and config.forwarded_allow_ips == "127.0.0.1"
+    behind_nginx = uvicorn_config(Settings(workers=1, forwarded_allow_ips="*"))
+    assert behind_nginx.forwarded_allow_ips == "*"
     assert config.log_level != "trace"
     for flag in ("--reload", "--debug"):
         with pytest.raises(SystemExit):

@@ -299,11 +299,10 @@ def test_two_processes_and_a_restart_serve_the_library_bytes(servers: list[objec
 
 
 def test_the_library_output_equals_the_pinned_hashes() -> None:
-    if (int(GENERATOR_VERSION), int(FORMAT_VERSION)) != PINNED_VERSIONS:
-        pytest.skip(
-            f"pins are for {PINNED_VERSIONS}, now {(GENERATOR_VERSION, FORMAT_VERSION)}: "
-            "regenerate with .venv/bin/python tests/test_determinism_http.py"
-        )
+    assert (int(GENERATOR_VERSION), int(FORMAT_VERSION)) == PINNED_VERSIONS, (
+        f"pins are for {PINNED_VERSIONS}, now {(GENERATOR_VERSION, FORMAT_VERSION)}: "
+        "regenerate with .venv/bin/python tests/test_determinism_http.py"
+    )
     assert len(PINNED) == len(ENTRIES)
     got = library_hashes(ENTRIES)
     changed = sorted(k for k in PINNED if got.get(k) != PINNED[k])

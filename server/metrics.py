@@ -53,7 +53,7 @@ class Metrics:
             "worldgen_bytes_served", "Body bytes sent, by content coding", ["encoding"], registry=r
         )
         self.worker_restarts = Counter(
-            "worldgen_worker_restarts", "Times the process pool was recreated after a worker died", registry=r
+            "worldgen_worker_restarts", "Pool workers replaced after one died or was killed (timeout)", registry=r
         )
         self.overloaded = Counter(
             "worldgen_overloaded", "Requests refused with 503 because the queue was full", registry=r

@@ -18,7 +18,7 @@ y          -32 .. 31                    -1,024 .. 1,023
 =========  ==========================  ==============================
 
 The vertical range holds the deepest caves (down to y = -384), solid rock with ores below them, and
-the highest peaks (below y = 400) with room for trees and sky above.
+the highest peaks (the surface stays below y = 332; nothing solid above y = 375) and sky above.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ from numba import njit
 from .biomes import BIOMES
 from .blocks import Block
 from .climate import CLIMATE_NAMES, N_CLIMATE
-from .coords import CHUNK_SIZE, PADDED_SIZE, ChunkCoord, check_chunk_coord, check_column
+from .coords import PADDED_SIZE, ChunkCoord, check_chunk_coord, check_column
 from .errors import OptionError
 from .features import TREE_MAX_HEIGHT, mark_tree_anchors, place_ores, place_trees
 from .hashing import seed_u64
@@ -240,6 +240,3 @@ class World:
 
         return render_map(self, x0, z0, width, height, scale, progress=progress)
 
-
-def chunk_size() -> int:
-    return CHUNK_SIZE

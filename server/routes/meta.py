@@ -28,7 +28,7 @@ from worldgen.wire import FORMAT_VERSION
 
 from ..deps import Chunks, Seed, SettingsDep
 from ..errors import ErrorBody
-from ..http import body_response, not_modified
+from ..http import body_response, etag_matches, not_modified
 
 __all__ = ["blocks_json", "router"]
 
@@ -58,7 +58,7 @@ async def get_blocks(request: Request) -> Response:
     data: bytes = request.app.state.blocks_json
     etag = '"' + hashlib.blake2b(data, digest_size=12).hexdigest() + '"'
     headers = {"ETag": etag, "Cache-Control": _SHORT_CACHE}
-    if request.headers.get("if-none-match") == etag:
+    if etag_matches(request.headers.get("if-none-match"), etag):
         return Response(status_code=304, headers=headers)
     return Response(data, media_type="application/json", headers=headers)
 

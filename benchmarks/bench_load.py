@@ -156,6 +156,8 @@ def median_of(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "cached_p95_ms": med(lambda r: r["ttc_cached_ms"]["p95"]),
         "cached_p99_ms": med(lambda r: r["ttc_cached_ms"]["p99"]),
         "revisit_p99_ms": med(lambda r: r["revisit_ms"]["p99"]),
+        "get_cached_p50_ms": med(lambda r: r.get("get_cached_ms", {}).get("p50")),
+        "get_cached_p99_ms": med(lambda r: r.get("get_cached_ms", {}).get("p99")),
         "error_rate": med(lambda r: r["error_rate"]),
         "rate_503": med(lambda r: r["rate_503"]),
         "errors": sum(sum(r["errors"].values()) for r in runs),
@@ -311,14 +313,16 @@ def markdown(fig: dict[str, Any]) -> str:
         f"load generator (locust) on the same machine. Medians over {fig['repeats']} runs of {fig['seconds']:g} s.",
         "",
         "| players | requests/s | chunks/s | MiB/s | time-to-chunk p50 / p95 / p99 (ms) | cached p50 / p99 (ms) "
-        "| 304 p99 (ms) | server hit ratio | errors | 503 rate | peak RSS (MiB) | load avg |",
-        "|---:|---:|---:|---:|---|---|---:|---:|---:|---:|---:|---|",
+        "| cached single GET p50 / p99 (ms) | 304 p99 (ms) | server hit ratio | errors | 503 rate "
+        "| peak RSS (MiB) | load avg |",
+        "|---:|---:|---:|---:|---|---|---|---:|---:|---:|---:|---:|---|",
     ]
     for r in fig["players"]:
         lines.append(
             f"| {r['players']} | {r['requests_per_s']:.0f} | {r['chunks_per_s']:.0f} | {r['chunk_mib_per_s']:.1f} "
             f"| {_ms(r['ttc_p50_ms'])} / {_ms(r['ttc_p95_ms'])} / {_ms(r['ttc_p99_ms'])} "
-            f"| {_ms(r['cached_p50_ms'])} / {_ms(r['cached_p99_ms'])} | {_ms(r['revisit_p99_ms'])} "
+            f"| {_ms(r['cached_p50_ms'])} / {_ms(r['cached_p99_ms'])} "
+            f"| {_ms(r['get_cached_p50_ms'])} / {_ms(r['get_cached_p99_ms'])} | {_ms(r['revisit_p99_ms'])} "
             f"| {r['server_hit_ratio'] or 0:.0%} "
             f"| {r['errors']} ({r['error_rate']:.2%}) | {r['rate_503']:.1%} | {r['peak_rss_mib']:.0f} "
             f"| {', '.join(f'{x:.1f}' for x in r['loadavg'])} |"

@@ -183,6 +183,7 @@ class Record:
     stopped: float = 0.0
     ttc: list[float] = field(default_factory=list)  # time-to-chunk (ms), every chunk served
     ttc_cached: list[float] = field(default_factory=list)  # chunks of the warmed area
+    get_cached: list[float] = field(default_factory=list)  # single GETs of warmed (cached) chunks
     revisit: list[float] = field(default_factory=list)  # If-None-Match revalidations (ms)
     http_requests: int = 0
     chunk_bytes: int = 0
@@ -224,6 +225,7 @@ def summary(record: Record) -> dict[str, Any]:
         "rate_503": record.overloaded / attempts if attempts else 0.0,
         "ttc_ms": {f"p{q}": _pct(record.ttc, q / 100) for q in (50, 95, 99)},
         "ttc_cached_ms": {f"p{q}": _pct(record.ttc_cached, q / 100) for q in (50, 95, 99)},
+        "get_cached_ms": {f"p{q}": _pct(record.get_cached, q / 100) for q in (50, 95, 99)},
         "revisit_ms": {f"p{q}": _pct(record.revisit, q / 100) for q in (50, 95, 99)},
     }
 
@@ -245,6 +247,8 @@ def _on_request(
         RECORD.chunk_bytes += response_length
         if name.endswith("[warm]"):
             RECORD.ttc_cached.append(response_time)
+        if name == "GET mesh [warm]":
+            RECORD.get_cached.append(response_time)
     elif name == REVISIT_NAME:
         RECORD.revisit.append(response_time)
         RECORD.not_modified += 1

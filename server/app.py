@@ -47,6 +47,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             numba_cache_dir=settings.numba_cache_dir,
             start_method=settings.start_method,
             on_restart=metrics.worker_restarts.inc,
+            nice=settings.worker_nice,
         )
         cache = ResponseCache(settings.cache_bytes)
         shared = (

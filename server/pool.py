@@ -100,6 +100,7 @@ class WorkerPool:
         start_method: str = "spawn",
         on_restart: Callable[[], None] | None = None,
         prefetch: int = 1,
+        nice: int = 0,
         target: Callable[..., None] = worker.serve,
     ) -> None:
         if workers < 1:
@@ -113,6 +114,7 @@ class WorkerPool:
         self.submitted = 0
         """Jobs created (a single-flight join or a retry does not count)."""
         self._build_delay = build_delay
+        self._nice = nice
         self._cache_dir = numba_cache_dir
         self._ctx: SpawnContext | ForkServerContext = (
             multiprocessing.get_context("forkserver")
@@ -155,6 +157,12 @@ class WorkerPool:
         )
         process.start()
         child.close()
+        if self._nice and process.pid is not None:
+            # Builds yield the CPU to the event loop (cached hits, /healthz, streams) when cores are short.
+            try:
+                os.setpriority(os.PRIO_PROCESS, process.pid, min(19, os.getpriority(os.PRIO_PROCESS, 0) + self._nice))
+            except OSError:  # not permitted or already gone: run at normal priority
+                log.debug("could not lower the priority of worker %s", process.pid)
         # Our end is non-blocking and framed by hand (uvloop makes polled fds non-blocking anyway;
         # Connection.recv_bytes would then fail on a message that has not fully arrived).
         os.set_blocking(parent.fileno(), False)

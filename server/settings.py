@@ -58,6 +58,11 @@ class Settings(BaseSettings):
     start_method: Literal["spawn", "forkserver"] = Field(
         default="spawn", description="multiprocessing start method"
     )
+    worker_nice: int = Field(
+        default=10, ge=0, le=19,
+        description="How much lower the pool workers' CPU priority is than the server's (0: the same): builds "
+        "yield to the event loop, so cached hits and health checks stay fast while cores are busy",
+    )
     numba_cache_dir: str | None = Field(
         default=None, description="NUMBA_CACHE_DIR for the workers (default: inherit the environment)"
     )

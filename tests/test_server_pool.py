@@ -216,3 +216,21 @@ def test_workers_dying_during_warm_up_back_off_and_jobs_do_not_hang() -> None:
             await pool.close()
 
     asyncio.run(go())
+
+
+def test_workers_run_at_a_lower_priority_than_the_server() -> None:
+    import os
+
+    import psutil
+
+    async def go() -> None:
+        pool = WorkerPool(1, queue_limit=1, job_timeout=5.0, nice=5)
+        await pool.start()
+        try:
+            pid = pool._workers[0].process.pid
+            assert pid is not None
+            assert psutil.Process(pid).nice() == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 5)
+        finally:
+            await pool.close()
+
+    asyncio.run(go())

@@ -96,6 +96,30 @@ def _floor_to(v: int, step: int) -> int:
 
 
 @njit(cache=True)
+def _climate_lattice(
+    perm: npt.NDArray[np.int64], x0: int, z0: int, n: int
+) -> tuple[int, int, npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """The climate lattice covering columns ``[x0, x0+n) x [z0, z0+n)``: its origin, the 5 values at
+    each lattice point and the biome chosen there."""
+    step = CLIMATE_STEP
+    lx0 = _floor_to(x0, step)
+    lz0 = _floor_to(z0, step)
+    nlx = (_floor_to(x0 + n - 1, step) - lx0) // step + 2
+    nlz = (_floor_to(z0 + n - 1, step) - lz0) // step + 2
+    lat = np.empty((nlx, nlz, N_CLIMATE))
+    lbio = np.empty((nlx, nlz), dtype=np.int64)
+    p = np.empty(N_CLIMATE)
+    for i in range(nlx):
+        for j in range(nlz):
+            climate_at_lattice(perm, float(lx0 + step * i), float(lz0 + step * j), lat[i, j])
+            for k in range(N_CLIMATE):
+                p[k] = lat[i, j, k]
+            p[4] = peaks_valleys(p[4])
+            lbio[i, j] = nearest_biome(BIOME_POINTS, AXIS_WEIGHTS, p)
+    return lx0, lz0, lat, lbio
+
+
+@njit(cache=True)
 def column_grid(
     perm: npt.NDArray[np.int64],
     x0: int,
@@ -114,20 +138,8 @@ def column_grid(
     ``biome`` the biome id, ``climate[x, z, :]`` the 5 interpolated climate values.
     """
     step = CLIMATE_STEP
-    lx0 = _floor_to(x0, step)
-    lz0 = _floor_to(z0, step)
-    nlx = (_floor_to(x0 + n - 1, step) - lx0) // step + 2
-    nlz = (_floor_to(z0 + n - 1, step) - lz0) // step + 2
-    lat = np.empty((nlx, nlz, N_CLIMATE))
-    lbio = np.empty((nlx, nlz), dtype=np.int64)
+    lx0, lz0, lat, lbio = _climate_lattice(perm, x0, z0, n)
     p = np.empty(N_CLIMATE)
-    for i in range(nlx):
-        for j in range(nlz):
-            climate_at_lattice(perm, float(lx0 + step * i), float(lz0 + step * j), lat[i, j])
-            for k in range(N_CLIMATE):
-                p[k] = lat[i, j, k]
-            p[4] = peaks_valleys(p[4])
-            lbio[i, j] = nearest_biome(BIOME_POINTS, AXIS_WEIGHTS, p)
     inv = 1.0 / step
     for x in range(n):
         wx = x0 + x
@@ -183,20 +195,8 @@ def chunk_columns(
     """
     n = need.shape[0]
     step = CLIMATE_STEP
-    lx0 = _floor_to(x0, step)
-    lz0 = _floor_to(z0, step)
-    nlx = (_floor_to(x0 + n - 1, step) - lx0) // step + 2
-    nlz = (_floor_to(z0 + n - 1, step) - lz0) // step + 2
-    lat = np.empty((nlx, nlz, N_CLIMATE))
-    lbio = np.empty((nlx, nlz), dtype=np.int64)
+    lx0, lz0, lat, lbio = _climate_lattice(perm, x0, z0, n)
     p = np.empty(N_CLIMATE)
-    for i in range(nlx):
-        for j in range(nlz):
-            climate_at_lattice(perm, float(lx0 + step * i), float(lz0 + step * j), lat[i, j])
-            for k in range(N_CLIMATE):
-                p[k] = lat[i, j, k]
-            p[4] = peaks_valleys(p[4])
-            lbio[i, j] = nearest_biome(BIOME_POINTS, AXIS_WEIGHTS, p)
     inv = 1.0 / step
     jz = np.empty(n, dtype=np.int64)
     fzs = np.empty(n)
@@ -205,6 +205,7 @@ def chunk_columns(
         j = (wz - lz0) // step
         jz[z] = j
         fzs[z] = ((wz - lz0) - j * step) * inv
+    nlz = lat.shape[1]
     row = np.empty((nlz, N_CLIMATE))  # lattice lerped in x at the current column x
     computed = 0
     for x in range(n):

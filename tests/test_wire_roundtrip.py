@@ -210,10 +210,12 @@ def test_fast_and_general_compact_paths_agree() -> None:
     assert encode_mesh(culled, COORD)[92:] == encode_mesh(as_greedy, COORD)[92:]
 
 
-def test_warm_up_kernels_runs() -> None:
-    from worldgen.wire import warm_up_kernels
+def test_warm_up_kernels_compiles_the_uint32_index_paths() -> None:
+    from worldgen import wire
 
-    warm_up_kernels()
+    wire.warm_up_kernels()
+    # The rare specialisations a huge chunk needs are ready: no request pays their JIT.
+    assert {str(sig[-1].dtype) for sig in wire._fill_standard.signatures} >= {"uint16", "uint32"}
 
 
 def test_fast_path_with_uint32_indices_matches_general_path() -> None:

@@ -24,7 +24,7 @@ from .terrain import SEA_LEVEL, SNOW_LINE, column_grid
 if TYPE_CHECKING:
     from .world import World
 
-__all__ = ["MAX_MAP_PIXELS", "MAX_MAP_SCALE", "MAX_MAP_SIDE", "render_map", "sample_columns"]
+__all__ = ["MAX_MAP_PIXELS", "MAX_MAP_SCALE", "MAX_MAP_SIDE", "check_map_region", "render_map", "sample_columns"]
 
 MAX_MAP_SIDE = 4096
 MAX_MAP_PIXELS = 4096 * 4096
@@ -90,6 +90,21 @@ def _colorize(
     return np.clip(rgb, 0, 255).astype(np.uint8)
 
 
+def check_map_region(x0: int, z0: int, width: int, height: int, scale: int) -> None:
+    """Raise :class:`OptionError` naming the field unless the map's every sampled column, up to
+    (x0 + (width-1)*scale, z0 + (height-1)*scale), lies in the world and the sizes are in range."""
+    _check_int("width", width, 1, MAX_MAP_SIDE)
+    _check_int("height", height, 1, MAX_MAP_SIDE)
+    _check_int("scale", scale, 1, MAX_MAP_SCALE)
+    lim = VOXEL_XZ_LIMIT
+    _check_int("x", x0, -lim, lim - 1)
+    _check_int("z", z0, -lim, lim - 1)
+    if x0 + (width - 1) * scale >= lim:
+        raise OptionError("width", "the map reaches beyond the supported x range")
+    if z0 + (height - 1) * scale >= lim:
+        raise OptionError("height", "the map reaches beyond the supported z range")
+
+
 def render_map(
     world: World,
     x0: int,
@@ -101,16 +116,7 @@ def render_map(
     progress: Callable[[int, int], None] | None = None,
 ) -> bytes:
     """PNG of ``width x height`` pixels; pixel (i, j) shows column (x0 + i*scale, z0 + j*scale)."""
-    width = _check_int("width", width, 1, MAX_MAP_SIDE)
-    height = _check_int("height", height, 1, MAX_MAP_SIDE)
-    scale = _check_int("scale", scale, 1, MAX_MAP_SCALE)
-    lim = VOXEL_XZ_LIMIT
-    x0 = _check_int("x", x0, -lim, lim - 1)
-    z0 = _check_int("z", z0, -lim, lim - 1)
-    if x0 + (width - 1) * scale >= lim:
-        raise OptionError("width", "the map reaches beyond the supported x range")
-    if z0 + (height - 1) * scale >= lim:
-        raise OptionError("height", "the map reaches beyond the supported z range")
+    check_map_region(x0, z0, width, height, scale)
     hgt = np.empty((height, width))
     gnd = np.empty((height, width), dtype=np.int64)
     bio = np.empty((height, width), dtype=np.uint8)

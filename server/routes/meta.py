@@ -22,6 +22,7 @@ from worldgen.coords import (
     check_column,
 )
 from worldgen.errors import OptionError
+from worldgen.preview import check_map_region
 from worldgen.seeds import MAX_SEED_TEXT
 from worldgen.version import GENERATOR_VERSION
 from worldgen.wire import FORMAT_VERSION
@@ -163,10 +164,7 @@ async def get_map(
         raise OptionError("height", f"{height} is above the limit {settings.max_map_size}")
     if scale > settings.max_map_scale:
         raise OptionError("scale", f"{scale} is above the limit {settings.max_map_scale}")
-    if x0 + width * scale > VOXEL_XZ_LIMIT:
-        raise OptionError("width", "the map reaches beyond the world's east edge")
-    if z0 + height * scale > VOXEL_XZ_LIMIT:
-        raise OptionError("height", "the map reaches beyond the world's south edge")
+    check_map_region(x0, z0, width, height, scale)  # the library's own rule, before any pool job
     cached = not_modified(request, chunks.map_etag(seed, x0, z0, width, height, scale))
     if cached is not None:
         return cached

@@ -45,7 +45,9 @@ import gevent.pool
 import gevent.select
 import httpx
 import websocket
+import zstandard
 from locust import FastHttpUser, User, between, constant, events, task
+from locust.contrib.fasthttp import FastResponse
 from locust.env import Environment
 
 Coord = tuple[int, int, int]
@@ -160,6 +162,22 @@ class Walker:
 
     def direction(self) -> list[float]:
         return [float(self.heading[0]), 0.0, float(self.heading[1])]
+
+
+_plain_content = FastResponse._content
+
+
+def _content(self: FastResponse) -> bytes | None:
+    """geventhttpclient decodes gzip, deflate and br only: add zstd, the coding game clients ask for."""
+    if self.headers is not None and self.headers.get("content-encoding", "").lower() == "zstd":
+        data = self._response.read()
+        self.release()
+        # A 304 carries the coding of the 200 it revalidates, and no body.
+        return bytes(zstandard.ZstdDecompressor().decompressobj().decompress(data)) if data else b""
+    return _plain_content(self)  # type: ignore[no-any-return]
+
+
+FastResponse._content = _content  # type: ignore[method-assign]
 
 
 def mesh_path(world: str, coord: Coord) -> str:
@@ -305,7 +323,6 @@ class HttpPlayer(FastHttpUser):
     weight = 2
     concurrency = GET_PARALLEL
     wait_time = constant(0)  # step() paces itself
-    default_headers = {"Accept-Encoding": ENCODING}  # noqa: RUF012 (locust's API)
 
     def on_start(self) -> None:
         self.walker = Walker.spawn()
@@ -359,8 +376,18 @@ class HttpPlayer(FastHttpUser):
 
     def get_chunk(self, coord: Coord) -> None:
         etag = self.etags.get(coord)
-        headers = {"If-None-Match": etag} if etag else {}
+        # Per request: locust's FastHttpSession adds "gzip, deflate, br" to any request without its
+        # own Accept-Encoding, whatever the client-level default headers say.
+        headers = {"Accept-Encoding": ENCODING}
+        if etag:
+            headers["If-None-Match"] = etag
         name = REVISIT_NAME if etag else "GET mesh [warm]" if self.walker.is_warm(coord) else "GET mesh"
+        try:
+            self._get(coord, headers, name, etag)
+        except Exception as exc:  # a crash in a GET greenlet must count as an error, not vanish
+            RECORD.error(f"GET {name}: {type(exc).__name__}: {str(exc)[:60]}")
+
+    def _get(self, coord: Coord, headers: dict[str, str], name: str, etag: str | None) -> None:
         with self.client.get(mesh_path(self.walker.world, coord), headers=headers, name=name, catch_response=True) as r:
             if r.status_code == 200 or (etag and r.status_code == 304):
                 tag = r.headers.get("etag")

@@ -184,6 +184,11 @@ def test_locust_players_smoke(tmp_path: Path) -> None:
         with open(tmp_path / "run_stats.csv") as f:
             names = {row["Name"] for row in csv.DictReader(f)}
         assert {"GET mesh", "WS connect", "STREAM spawn region"} <= names, names
+        # The single GETs ask for zstd (LOADTEST_ENCODING's default), as the game client does: locust's
+        # own "gzip, deflate, br" default must not slip in (it did, and cost ~2 ms of gzip per chunk).
+        text = srv.metrics()
+        assert metric(text, "worldgen_bytes_served_total", 'encoding="zstd"') > 0, "no zstd GETs"
+        assert metric(text, "worldgen_bytes_served_total", 'encoding="gzip"') == 0, "gzip GETs"
         deadline = time.monotonic() + 10
         while True:
             text = srv.metrics()

@@ -8,8 +8,11 @@ on 127.0.0.1, its own process), then
    state): requests/s, chunks/s, time-to-chunk p50/p95/p99 (every chunk, and the cached chunks of
    the warmed spawn areas), error and 503 rates, peak RSS of the server and its pool workers, the
    load average. Medians over the repeats are reported.
+   Beside every run a probe (loadtest/probe.py, its own process) GETs one cached chunk every 50 ms:
+   the latency of a cached chunk as one more player sees it, free of locust's own scheduling waits.
 2. the player count at which the cached-chunk p99 passes 100 ms (linear interpolation between the
-   measured counts; one extra run at the interpolated count checks it).
+   measured counts; one extra run at the interpolated count of the probe's p99 checks it), for the
+   probe, for the players' own cached GETs, and for streamed cached frames.
 3. overload: the sustainable cold rate (closed loop, distinct chunks), then 4x that rate open loop:
    503 latency and Retry-After, served chunks/s against the peak, /healthz p99, RSS against the
    cache budget.
@@ -50,11 +53,13 @@ from loadtest.harness import (  # noqa: E402
     distinct_paths,
     metric,
     open_loop,
+    pct,
     start_server,
 )
 
 LOCUST = str(Path(sys.executable).with_name("locust"))
 LOCUSTFILE = str(ROOT / "loadtest" / "locustfile.py")
+PROBE = ROOT / "loadtest" / "probe.py"
 MiB = 2**20
 
 
@@ -102,11 +107,22 @@ def run_players(
         hits0 = metric(text, "worldgen_cache_hits_total", 'kind="mesh"')
         miss0 = metric(text, "worldgen_cache_misses_total", 'kind="mesh"')
         srv.peak_rss = 0
+        probe_out = Path(tmp) / "probe.json"
+        probe_cmd = [sys.executable, str(PROBE), srv.url, f"/v1/worlds/{run_id}shared-0/chunks/1/0/1/mesh",
+                     "--seconds", f"{seconds:g}", "--out", str(probe_out)]  # fmt: skip
         with srv.sampling():
-            proc = subprocess.run(cmd, env=env, cwd=tmp, capture_output=True, text=True, timeout=seconds + 180)
+            prober = subprocess.Popen(probe_cmd, env=env)
+            try:
+                proc = subprocess.run(cmd, env=env, cwd=tmp, capture_output=True, text=True, timeout=seconds + 180)
+            finally:
+                prober.wait(timeout=seconds + 60)
         if not summary.exists():
             raise RuntimeError(f"locust wrote no summary (exit {proc.returncode}):\n{proc.stderr[-3000:]}")
         out: dict[str, Any] = json.loads(summary.read_text())
+        probed = json.loads(probe_out.read_text())
+        lat = sorted(probed["latencies_ms"])
+        out["probe_cached_ms"] = {f"p{q}": pct(lat, q / 100) for q in (50, 95, 99)}
+        out["probe_statuses"] = probed["statuses"]
         if out["chunks"] == 0:
             print(f"warning: no chunks in a run of {players} players:\n{proc.stderr[-2000:]}", file=sys.stderr)
     text = srv.metrics()
@@ -158,6 +174,9 @@ def median_of(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "revisit_p99_ms": med(lambda r: r["revisit_ms"]["p99"]),
         "get_cached_p50_ms": med(lambda r: r.get("get_cached_ms", {}).get("p50")),
         "get_cached_p99_ms": med(lambda r: r.get("get_cached_ms", {}).get("p99")),
+        "probe_p50_ms": med(lambda r: r["probe_cached_ms"]["p50"]),
+        "probe_p95_ms": med(lambda r: r["probe_cached_ms"]["p95"]),
+        "probe_p99_ms": med(lambda r: r["probe_cached_ms"]["p99"]),
         "error_rate": med(lambda r: r["error_rate"]),
         "rate_503": med(lambda r: r["rate_503"]),
         "errors": sum(sum(r["errors"].values()) for r in runs),
@@ -280,11 +299,14 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         ("ttc_p50_ms", "every chunk p50", "C0--"),
         ("ttc_p95_ms", "every chunk p95", "C0-."),
         ("ttc_p99_ms", "every chunk p99", "C0-"),
-        ("cached_p50_ms", "cached chunk p50", "C1--"),
-        ("cached_p99_ms", "cached chunk p99", "C1-"),
+        ("cached_p99_ms", "streamed cached chunk p99 (from region request)", "C1-"),
+        ("get_cached_p99_ms", "cached GET p99 (locust)", "C4-"),
+        ("probe_p50_ms", "cached GET p50 (probe)", "C3--"),
+        ("probe_p99_ms", "cached GET p99 (probe)", "C3-"),
     ):
         ax1.plot(players, [r[key] for r in rows], style, marker="o", label=label)
     ax1.axhline(100, color="grey", lw=0.8, ls=":")
+    ax1.axhline(50, color="grey", lw=0.8, ls="--")
     ax1.set_yscale("log")
     ax1.set_xlabel("simulated players")
     ax1.set_ylabel("time to chunk (ms, log)")
@@ -312,31 +334,49 @@ def markdown(fig: dict[str, Any]) -> str:
         f"`benchmarks/bench_load.py` {fig['args']}; {fig['workers']} pool workers, {fig['cpus']} cores, "
         f"load generator (locust) on the same machine. Medians over {fig['repeats']} runs of {fig['seconds']:g} s.",
         "",
-        "| players | requests/s | chunks/s | MiB/s | time-to-chunk p50 / p95 / p99 (ms) | cached p50 / p99 (ms) "
-        "| cached single GET p50 / p99 (ms) | 304 p99 (ms) | server hit ratio | errors | 503 rate "
+        "| players | requests/s | chunks/s | MiB/s | time-to-chunk p50 / p95 / p99 (ms) "
+        "| cached chunk GET, probe p50 / p99 (ms) | cached GET in locust p50 / p99 (ms) "
+        "| streamed cached chunks p50 / p99 (ms) | 304 p99 (ms) | server hit ratio | errors | 503 rate "
         "| peak RSS (MiB) | load avg |",
-        "|---:|---:|---:|---:|---|---|---|---:|---:|---:|---:|---:|---|",
+        "|---:|---:|---:|---:|---|---|---|---|---:|---:|---:|---:|---:|---|",
     ]
     for r in fig["players"]:
         lines.append(
             f"| {r['players']} | {r['requests_per_s']:.0f} | {r['chunks_per_s']:.0f} | {r['chunk_mib_per_s']:.1f} "
             f"| {_ms(r['ttc_p50_ms'])} / {_ms(r['ttc_p95_ms'])} / {_ms(r['ttc_p99_ms'])} "
-            f"| {_ms(r['cached_p50_ms'])} / {_ms(r['cached_p99_ms'])} "
-            f"| {_ms(r['get_cached_p50_ms'])} / {_ms(r['get_cached_p99_ms'])} | {_ms(r['revisit_p99_ms'])} "
+            f"| **{_ms(r['probe_p50_ms'])} / {_ms(r['probe_p99_ms'])}** "
+            f"| {_ms(r['get_cached_p50_ms'])} / {_ms(r['get_cached_p99_ms'])} "
+            f"| {_ms(r['cached_p50_ms'])} / {_ms(r['cached_p99_ms'])} | {_ms(r['revisit_p99_ms'])} "
             f"| {r['server_hit_ratio'] or 0:.0%} "
             f"| {r['errors']} ({r['error_rate']:.2%}) | {r['rate_503']:.1%} | {r['peak_rss_mib']:.0f} "
             f"| {', '.join(f'{x:.1f}' for x in r['loadavg'])} |"
         )
-    c = fig.get("cached_p99_crossing")
     lines += [
         "",
-        f"Cached-chunk p99 passes 100 ms at about **{c['interpolated']:.0f} players**"
-        if c and c.get("interpolated")
-        else "Cached-chunk p99 stayed under 100 ms at every count measured.",
+        "Cached chunk GET (probe): one more client (loadtest/probe.py, its own process, one keep-alive "
+        "connection) asking for a chunk of the warmed area every 50 ms, open loop, beside the players. "
+        "Cached GET in locust: the players' own single GETs of warmed chunks, which include the waits of "
+        "locust's gevent loop. Streamed cached chunks: frames of warmed chunks counted from the request "
+        "(or move) that asked for their whole region.",
+        "",
     ]
-    if c and c.get("check"):
-        k = c["check"]
-        lines.append(f"(check run at {k['players']} players: cached p99 {_ms(k['ttc_cached_ms']['p99'])} ms).")
+    for key, label in (
+        ("probe_p99_ms", "Cached chunk GET p99 (probe)"),
+        ("get_cached_p99_ms", "Cached GET p99 as locust sees it"),
+        ("cached_p99_ms", "Streamed cached chunk p99"),
+    ):
+        c = fig.get("crossings", {}).get(key)
+        lines.append(
+            f"- {label} passes 100 ms at about **{c:.0f} players**."
+            if c is not None
+            else f"- {label} stayed under 100 ms at every count measured."
+        )
+    k = fig.get("crossing_check")
+    if k:
+        lines.append(
+            f"- Check run at {k['players']} players: probe p99 {_ms(k['probe_cached_ms']['p99'])} ms, "
+            f"cached GET in locust p99 {_ms(k['get_cached_ms']['p99'])} ms."
+        )
     o = fig.get("overload")
     if o:
         lines += [
@@ -425,6 +465,8 @@ def main() -> None:
                 print(
                     f"{n:4d} players: {r['requests_per_s']:6.0f} req/s {r['chunks_per_s']:6.0f} chunks/s "
                     f"ttc p99 {_ms(r['ttc_ms']['p99'])} ms, cached p99 {_ms(r['ttc_cached_ms']['p99'])} ms, "
+                    f"cached GET p50/p99 {_ms(r['get_cached_ms']['p50'])}/{_ms(r['get_cached_ms']['p99'])} ms, "
+                    f"probe p50/p99 {_ms(r['probe_cached_ms']['p50'])}/{_ms(r['probe_cached_ms']['p99'])} ms, "
                     f"errors {sum(r['errors'].values())}, 503 {r['overloaded_503']}, "
                     f"RSS {r['peak_rss_mib']:.0f} MiB, load {r['loadavg_before']}",
                     flush=True,
@@ -432,13 +474,15 @@ def main() -> None:
                 fig["after"][f"players {n} run {rep}"] = drained(srv)
         fig["runs"] = runs
         fig["players"] = [median_of(runs[n]) for n in counts]
-        x = crossing(fig["players"], "cached_p99_ms", 100.0)
-        fig["cached_p99_crossing"] = {"interpolated": x}
-        if x is not None and not a.no_check and int(x) not in counts:
+        fig["crossings"] = {
+            key: crossing(fig["players"], key, 100.0) for key in ("probe_p99_ms", "get_cached_p99_ms", "cached_p99_ms")
+        }
+        x = fig["crossings"]["probe_p99_ms"]
+        if x is not None and not a.no_check and round(x) not in counts:
             check = run_players(srv, round(x), a.seconds, "check-")
-            fig["cached_p99_crossing"]["check"] = check
+            fig["crossing_check"] = check
             fig["after"]["crossing check"] = drained(srv)
-            print(f"check at {round(x)} players: cached p99 {_ms(check['ttc_cached_ms']['p99'])} ms", flush=True)
+            print(f"check at {round(x)} players: probe p99 {_ms(check['probe_cached_ms']['p99'])} ms", flush=True)
         fig["overload"] = overload(srv, a.overload_seconds, a.factor, a.workers)
         fig["overload"]["after"] = fig["after"]["overload"] = drained(srv)
         o = fig["overload"]

@@ -96,7 +96,7 @@ class ChunkService:
         cache: ResponseCache,
         metrics: Metrics,
         *,
-        gzip_level: int = 6,
+        gzip_level: int = 1,
         zstd_level: int = 3,
         shared: SharedCache | None = None,
     ) -> None:

@@ -72,7 +72,8 @@ class Settings(BaseSettings):
 
     # -- responses ----------------------------------------------------------------------------
     cache_bytes: int = Field(default=256 * 1024 * 1024, ge=0, description="Byte budget of the response cache")
-    gzip_level: int = Field(default=6, ge=1, le=9)
+    # 1, as nginx: 3.4x faster than 6 on a mesh (0.7 vs 2.4 ms for 47 KB) for 3.5% more bytes.
+    gzip_level: int = Field(default=1, ge=1, le=9)
     zstd_level: int = Field(default=3, ge=1, le=22)
     max_map_size: int = Field(
         default=1024, ge=16, le=4096, description="Largest map.png width or height (pixels)"

@@ -200,3 +200,25 @@ def test_locust_players_smoke(tmp_path: Path) -> None:
         assert left == 0, "streams or jobs left over after the players stopped"
     finally:
         srv.stop()
+
+
+def test_probe_measures_open_loop_and_counts_every_answer(tiny: ServerProcess, tmp_path: Path) -> None:
+    """loadtest/probe.py (the benchmark's cached-chunk probe): one request per interval on its
+    schedule, every answer counted by status, latencies from the scheduled time."""
+    path = "/v1/worlds/probe/chunks/0/0/0/mesh"
+    out = tmp_path / "probe.json"
+    cmd = [sys.executable, str(ROOT / "loadtest" / "probe.py"), tiny.url, path, "--seconds", "1", "--interval", "0.05",
+           "--out", str(out)]  # fmt: skip
+    subprocess.run(cmd, check=True, timeout=60)
+    res = json.loads(out.read_text())
+    n = len(res["latencies_ms"])
+    assert 15 <= n <= 21, n  # 1 s / 50 ms, the first one a cold build of BUILD_DELAY
+    assert res["statuses"] == {"200": n}
+    assert res["latencies_ms"][0] >= BUILD_DELAY * 1000  # the miss, then cache hits
+    assert pct(res["latencies_ms"][1:], 0.5) < BUILD_DELAY * 1000
+    bad = tmp_path / "bad.json"
+    cmd[3] = "/v1/worlds/probe/chunks/0/99/0/mesh"  # cy out of range: a 422 each time, still counted
+    cmd[-1] = str(bad)
+    subprocess.run(cmd, check=True, timeout=60)
+    statuses = json.loads(bad.read_text())["statuses"]
+    assert set(statuses) == {"422"} and statuses["422"] >= 15

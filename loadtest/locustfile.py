@@ -165,6 +165,7 @@ class Walker:
 
 
 _plain_content = FastResponse._content
+_zstd = zstandard.ZstdDecompressor()  # one per process: greenlets never decode concurrently
 
 
 def _content(self: FastResponse) -> bytes | None:
@@ -173,7 +174,7 @@ def _content(self: FastResponse) -> bytes | None:
         data = self._response.read()
         self.release()
         # A 304 carries the coding of the 200 it revalidates, and no body.
-        return bytes(zstandard.ZstdDecompressor().decompressobj().decompress(data)) if data else b""
+        return bytes(_zstd.decompress(data)) if data else b""
     return _plain_content(self)  # type: ignore[no-any-return]
 
 

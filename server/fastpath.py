@@ -15,6 +15,7 @@ from __future__ import annotations
 import functools
 import re
 from collections.abc import Callable
+from typing import Any
 from urllib.parse import parse_qsl
 
 from starlette.types import ASGIApp, Receive, Scope, Send
@@ -48,6 +49,9 @@ _MESH_VALUES: dict[str, tuple[str, ...]] = {
     "mesher": ("culled", "greedy"),
 }
 _VOXEL_VALUES: dict[str, tuple[str, ...]] = {"padding": ("0", "1")}
+_IMMUTABLE = IMMUTABLE.encode()
+_MEDIA = {"mesh": (MESH_MEDIA_TYPE.encode(), MESH_ROUTE), "voxels": (VOXELS_MEDIA_TYPE.encode(), VOXELS_ROUTE)}
+_CONTENT_ENCODING: dict[str, bytes] = {"gzip": b"gzip", "zstd": b"zstd"}
 
 
 @functools.lru_cache(maxsize=4096)
@@ -80,6 +84,7 @@ class ChunkFastPath:
         self.app = app
         self._service = service
         self._metrics = metrics
+        self._bytes_served: dict[str, Any] = {}  # labels() children, memoised (a few us per call)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] == "http" and scope["method"] == "GET" and scope["path"].startswith("/v1/worlds/"):
@@ -115,14 +120,13 @@ class ChunkFastPath:
                 mesher="greedy" if q.get("mesher") == "greedy" else "culled",
             )
             etag = service.mesh_etag(seed, coord, opts)
-            media_type, route = MESH_MEDIA_TYPE, MESH_ROUTE
         else:
             q = _query(scope["query_string"], _VOXEL_VALUES)
             if q is None:
                 return False
             padding = 0 if q.get("padding") == "0" else 1
             etag = service.voxels_etag(seed, coord, padding)
-            media_type, route = VOXELS_MEDIA_TYPE, VOXELS_ROUTE
+        media_type, route = _MEDIA[kind]
         accept = if_none_match = None
         for name, value in scope["headers"]:
             if name == b"accept-encoding":
@@ -133,11 +137,11 @@ class ChunkFastPath:
         tag = variant_etag(etag, encoding)
         headers = [
             (b"etag", tag.encode()),
-            (b"cache-control", IMMUTABLE.encode()),
+            (b"cache-control", _IMMUTABLE),
             (b"vary", b"Accept-Encoding"),
         ]
         if encoding != "identity":
-            headers.append((b"content-encoding", encoding.encode()))
+            headers.append((b"content-encoding", _CONTENT_ENCODING[encoding]))
         scope["route_template"] = route
         if etag_matches(if_none_match, tag):
             await send({"type": "http.response.start", "status": 304, "headers": headers})
@@ -158,9 +162,12 @@ class ChunkFastPath:
             return True
         data = await service.encoded(body, encoding)
         self._metrics.fast_responses.inc()
-        self._metrics.bytes_served.labels(encoding).inc(len(data))
-        headers.append((b"content-length", str(len(data)).encode()))
-        headers.append((b"content-type", media_type.encode()))
+        served = self._bytes_served.get(encoding)
+        if served is None:
+            served = self._bytes_served[encoding] = self._metrics.bytes_served.labels(encoding)
+        served.inc(len(data))
+        headers.append((b"content-length", b"%d" % len(data)))
+        headers.append((b"content-type", media_type))
         await send({"type": "http.response.start", "status": 200, "headers": headers})
         await send({"type": "http.response.body", "body": data})
         return True

@@ -8,11 +8,13 @@ per-job timeouts and restarts.
       ├─ no free slot and queue full        -> Overloaded at once (503 + Retry-After)
       └─ new job -> pending queue (FIFO) -> a ready worker with a free slot
 
-Each worker is a process (``spawn``) on one end of a pipe (protocol in :mod:`server.worker`). The
-event loop writes jobs to the pipe and reads results when the pipe is readable (``add_reader``):
+Each worker is a process (``spawn``) on two pipes (protocol in :mod:`server.worker`). The event
+loop writes jobs to one and reads results from the other when it is readable (``add_reader``):
 there are no helper threads in this process, so nothing competes with the event loop for the GIL
 (``concurrent.futures.ProcessPoolExecutor`` uses two threads per pool; under HTTP load they cost
-~1 ms of event-loop time per job on this machine and halved the cold HTTP rate).
+~1 ms of event-loop time per job on this machine and halved the cold HTTP rate). The result pipe
+is enlarged to 1 MiB, so a 50-200 KiB result arrives whole, with one wakeup, and is read into a
+buffer kept per worker (no allocation per read; the result's bytes are copied once, out of it).
 
 Each worker holds at most ``1 + prefetch`` jobs: the one it runs and the next, so it never idles
 waiting for a busy event loop. A job still in our queue is withdrawn when its last waiter is
@@ -30,6 +32,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import contextlib
+import fcntl
 import itertools
 import logging
 import multiprocessing
@@ -53,6 +56,13 @@ __all__ = ["WorkerPool"]
 
 log = logging.getLogger("server.pool")
 
+_PIPE_BYTES = 1 << 20
+"""Result pipe capacity (Linux's default limit for unprivileged processes, fs.pipe-max-size)."""
+_READ_BYTES = 1 << 20
+"""Initial size of each worker's read buffer (it grows for a larger message)."""
+_READ_BYTES_KEPT = 8 << 20
+"""A buffer that grew beyond this (a large map) is given back once it is empty."""
+
 
 @dataclass(eq=False)
 class _Job:
@@ -70,13 +80,22 @@ class _Job:
 @dataclass(eq=False)
 class _Worker:
     process: BaseProcess
-    conn: Connection
+    to_worker: Connection
+    """Our (write) end of the job pipe."""
+    from_worker: Connection
+    """Our (read) end of the result pipe."""
     ready: bool = False
     dead: bool = False
     jobs: collections.OrderedDict[int, _Job] = field(default_factory=collections.OrderedDict)
-    inbuf: bytearray = field(default_factory=bytearray)
+    inbuf: bytearray = field(default_factory=lambda: bytearray(_READ_BYTES))
+    """Read buffer: bytes [start, end) are read and not yet handled."""
+    start: int = 0
+    end: int = 0
     outbuf: bytearray = field(default_factory=bytearray)
     writing: bool = False
+
+    def __post_init__(self) -> None:
+        self.inview = memoryview(self.inbuf)
 
 
 def _library_error(exc: worker.RemoteError) -> Exception:
@@ -148,26 +167,31 @@ class WorkerPool:
 
     def _spawn(self) -> _Worker:
         assert self._loop is not None
-        parent, child = self._ctx.Pipe(duplex=True)
+        job_reader, job_writer = self._ctx.Pipe(duplex=False)
+        result_reader, result_writer = self._ctx.Pipe(duplex=False)
+        with contextlib.suppress(OSError):  # over the user's pipe quota: the default 64 KiB still works
+            fcntl.fcntl(result_reader.fileno(), fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
         process = self._ctx.Process(
             target=self._target,
-            args=(child, self._build_delay, self._cache_dir),
+            args=(worker.Channel(job_reader, result_writer), self._build_delay, self._cache_dir),
             name="worldgen-worker",
             daemon=True,
         )
         process.start()
-        child.close()
+        job_reader.close()
+        result_writer.close()
         if self._nice and process.pid is not None:
             # Builds yield the CPU to the event loop (cached hits, /healthz, streams) when cores are short.
             try:
                 os.setpriority(os.PRIO_PROCESS, process.pid, min(19, os.getpriority(os.PRIO_PROCESS, 0) + self._nice))
             except OSError:  # not permitted or already gone: run at normal priority
                 log.debug("could not lower the priority of worker %s", process.pid)
-        # Our end is non-blocking and framed by hand (uvloop makes polled fds non-blocking anyway;
+        # Our ends are non-blocking and framed by hand (uvloop makes polled fds non-blocking anyway;
         # Connection.recv_bytes would then fail on a message that has not fully arrived).
-        os.set_blocking(parent.fileno(), False)
-        w = _Worker(process, parent)
-        self._loop.add_reader(parent.fileno(), self._on_readable, w)
+        os.set_blocking(job_writer.fileno(), False)
+        os.set_blocking(result_reader.fileno(), False)
+        w = _Worker(process, job_writer, result_reader)
+        self._loop.add_reader(result_reader.fileno(), self._on_readable, w)
         self._loop.add_reader(process.sentinel, self._on_exit, w)
         return w
 
@@ -184,9 +208,9 @@ class WorkerPool:
             stop = pickle.dumps(None)
             data = bytes(w.outbuf) + struct.pack("!i", len(stop)) + stop  # finish a partial frame first
             with contextlib.suppress(OSError):
-                os.set_blocking(w.conn.fileno(), True)
+                os.set_blocking(w.to_worker.fileno(), True)
                 while data:
-                    data = data[os.write(w.conn.fileno(), data) :]
+                    data = data[os.write(w.to_worker.fileno(), data) :]
         deadline = time.monotonic() + 5.0
         for w in workers:
             while w.process.is_alive() and time.monotonic() < deadline:
@@ -194,7 +218,8 @@ class WorkerPool:
             if w.process.is_alive():
                 w.process.kill()
             w.process.join(timeout=1.0)
-            w.conn.close()
+            w.to_worker.close()
+            w.from_worker.close()
 
     # -- state --------------------------------------------------------------------------------
     @property
@@ -278,6 +303,16 @@ class WorkerPool:
 
     def _write(self, w: _Worker, frame: bytes) -> None:
         """Queue a frame (Connection's framing: 4-byte big-endian length) and write what fits."""
+        if not w.outbuf and not w.dead:  # the usual case: the pipe has room, nothing is copied
+            try:
+                n = os.write(w.to_worker.fileno(), frame)
+            except BlockingIOError:
+                n = 0
+            except OSError:  # the worker is gone: _on_exit hands its jobs out again
+                return
+            if n == len(frame):
+                return
+            frame = frame[n:]
         w.outbuf += frame
         self._flush(w)
 
@@ -286,7 +321,7 @@ class WorkerPool:
         if w.dead:
             return
         try:
-            n = os.write(w.conn.fileno(), w.outbuf)
+            n = os.write(w.to_worker.fileno(), w.outbuf)
         except BlockingIOError:
             n = 0
         except OSError:  # the worker is gone: _on_exit hands its jobs out again
@@ -294,39 +329,75 @@ class WorkerPool:
         del w.outbuf[:n]
         if w.outbuf and not w.writing:
             w.writing = True
-            self._loop.add_writer(w.conn.fileno(), self._flush, w)
+            self._loop.add_writer(w.to_worker.fileno(), self._flush, w)
         elif not w.outbuf and w.writing:
             w.writing = False
-            self._loop.remove_writer(w.conn.fileno())
+            self._loop.remove_writer(w.to_worker.fileno())
 
     def _read(self, w: _Worker) -> bool:
         """Read what is available and handle every complete message; False at end of file."""
-        fd = w.conn.fileno()
+        fd = w.from_worker.fileno()
         while True:
+            if w.end == len(w.inbuf):
+                self._make_room(w)
             try:
-                data = os.read(fd, 1 << 20)
+                n = os.readv(fd, [w.inview[w.end :]])
             except BlockingIOError:
-                break
+                return True
             except OSError:
                 return False
-            if not data:
+            if not n:
                 return False
-            w.inbuf += data
-        buf = w.inbuf
-        while len(buf) >= 4:
-            (size,) = struct.unpack_from("!i", buf)
-            start = 4
+            w.end += n
+            self._handle(w)
+            if w.end < len(w.inbuf):  # the pipe is drained (a read returns all it holds, up to the size)
+                return True
+
+    def _handle(self, w: _Worker) -> None:
+        buf, pos, end = w.inbuf, w.start, w.end
+        while end - pos >= 4:
+            (size,) = struct.unpack_from("!i", buf, pos)
+            start = pos + 4
             if size == -1:  # Connection's header for messages over 2 GiB
-                if len(buf) < 12:
+                if end - pos < 12:
                     break
-                (size,) = struct.unpack_from("!Q", buf, 4)
-                start = 12
-            if len(buf) < start + size:
+                (size,) = struct.unpack_from("!Q", buf, pos + 4)
+                start = pos + 12
+            if end - start < size:
                 break
-            message = pickle.loads(memoryview(buf)[start : start + size])
-            del buf[: start + size]
+            message = pickle.loads(w.inview[start : start + size])
+            pos = start + size
             self._on_message(w, message)
-        return True
+        if pos == end:
+            pos = end = 0
+            if len(buf) > _READ_BYTES_KEPT:  # a very large message grew it: give the memory back
+                w.start = w.end = 0
+                self._new_buffer(w, _READ_BYTES)
+        w.start, w.end = pos, end
+
+    def _make_room(self, w: _Worker) -> None:
+        """The buffer ends in a partial message: move it to the front, into a larger buffer if it
+        does not fit (buffers are kept, so this is rare once they have grown)."""
+        pending = w.end - w.start
+        need = pending + 1
+        if pending >= 4:
+            (size,) = struct.unpack_from("!i", w.inbuf, w.start)
+            if size >= 0:
+                need = max(need, 4 + size)
+            elif pending >= 12:
+                need = max(need, 12 + struct.unpack_from("!Q", w.inbuf, w.start + 4)[0])
+        if need <= len(w.inbuf):
+            tail = bytes(w.inview[w.start : w.end])
+            w.inview[:pending] = tail
+            w.start, w.end = 0, pending
+        else:
+            self._new_buffer(w, max(2 * len(w.inbuf), need), keep=pending)
+
+    def _new_buffer(self, w: _Worker, size: int, keep: int = 0) -> None:
+        buf = bytearray(size)
+        buf[:keep] = w.inview[w.start : w.start + keep]
+        w.inview.release()
+        w.inbuf, w.inview, w.start, w.end = buf, memoryview(buf), 0, keep
 
     def _on_readable(self, w: _Worker) -> None:
         if not self._read(w):
@@ -380,8 +451,8 @@ class WorkerPool:
         assert self._loop is not None
         if not w.dead:
             w.dead = True
-            self._loop.remove_reader(w.conn.fileno())
-            self._loop.remove_writer(w.conn.fileno())
+            self._loop.remove_reader(w.from_worker.fileno())
+            self._loop.remove_writer(w.to_worker.fileno())
             self._loop.remove_reader(w.process.sentinel)
 
     def _on_exit(self, w: _Worker) -> None:
@@ -391,7 +462,8 @@ class WorkerPool:
             self._read(w)
         self._detach(w)
         w.process.join(timeout=0.1)
-        w.conn.close()
+        w.to_worker.close()
+        w.from_worker.close()
         if self._closed:
             return
         self.restarts += 1
@@ -401,9 +473,7 @@ class WorkerPool:
         # with a growing delay instead of in a tight loop.
         self._early_deaths = 0 if w.ready else self._early_deaths + 1
         delay = 0.0 if w.ready else min(30.0, 0.5 * 2 ** (self._early_deaths - 1))
-        log.error(
-            "pool worker %s exited (code %s); replacing it in %.1f s", w.process.pid, w.process.exitcode, delay
-        )
+        log.error("pool worker %s exited (code %s); replacing it in %.1f s", w.process.pid, w.process.exitcode, delay)
         jobs = list(w.jobs.values())
         w.jobs.clear()
         requeue: list[_Job] = []

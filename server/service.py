@@ -132,9 +132,7 @@ class ChunkService:
     async def mesh(self, seed: int, coord: ChunkCoord, opts: MeshOptions) -> Body:
         """The encoded mesh (wire format), byte-identical to ``World(seed).chunk_mesh(...)``."""
         etag = self.mesh_etag(seed, coord, opts)
-        return await self._get(
-            "mesh", etag, worker.build_mesh, seed, tuple(coord), opts.layout, opts.ao, opts.mesher
-        )
+        return await self._get("mesh", etag, worker.build_mesh, seed, tuple(coord), opts.layout, opts.ao, opts.mesher)
 
     async def voxels(self, seed: int, coord: ChunkCoord, padding: int) -> Body:
         """The encoded block ids of a chunk (``padding`` 0: 32^3, 1: 34^3)."""

@@ -1,9 +1,10 @@
 """Code that runs inside the pool's worker processes.
 
-A worker is started with :func:`serve` on one end of a pipe. It first sets ``NUMBA_NUM_THREADS=1``
-*before* numba is imported (numba's threading layers stall on this VM; parallelism comes from the
-processes), compiles or loads every kernel with ``worldgen.warm_up()`` and runs every job path once,
-so that no request pays the JIT; then it says ``("ready", pid)`` and serves jobs one at a time::
+A worker is started with :func:`serve` on a :class:`Channel` (two pipes: jobs in, results out).
+It first sets ``NUMBA_NUM_THREADS=1`` *before* numba is imported (numba's threading layers stall on
+this VM; parallelism comes from the processes), compiles or loads every kernel with
+``worldgen.warm_up()`` and runs every job path once, so that no request pays the JIT; then it says
+``("ready", pid)`` and serves jobs one at a time::
 
     parent -> worker   (job_id, function, args)       or None: exit
     worker -> parent   (job_id, True, result)          result = (bytes, stage timings)
@@ -20,6 +21,7 @@ import functools
 import json
 import os
 import pickle
+import struct
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -29,6 +31,7 @@ if TYPE_CHECKING:
     from worldgen import World
 
 __all__ = [
+    "Channel",
     "RemoteError",
     "Result",
     "build_column",
@@ -58,7 +61,38 @@ class RemoteError(Exception):
         return (RemoteError, (self.kind, self.field, self.message))
 
 
-def serve(conn: Connection, build_delay: float, numba_cache_dir: str | None) -> None:
+class Channel:
+    """A worker's end of its two pipes to the pool: jobs in, results out.
+
+    Messages use :class:`~multiprocessing.connection.Connection`'s framing (a 4-byte big-endian
+    length, or -1 and an 8-byte length over 2 GiB). A result goes out in one ``writev`` (header and
+    payload together), so the event loop is woken once per result: ``Connection.send_bytes`` writes
+    the header of a large message on its own, which wakes it twice.
+    """
+
+    def __init__(self, jobs: Connection, results: Connection) -> None:
+        self.jobs = jobs
+        self.results = results
+
+    def recv_bytes(self) -> bytes:
+        return self.jobs.recv_bytes()
+
+    def send_bytes(self, data: bytes) -> None:
+        n = len(data)
+        head = struct.pack("!i", n) if n <= 0x7FFFFFFF else struct.pack("!iQ", -1, n)
+        fd = self.results.fileno()
+        sent = os.writev(fd, [head, data])
+        if sent < len(head) + n:  # interrupted (a blocking pipe write otherwise writes it all)
+            rest = memoryview(head + data)[sent:]
+            while rest:
+                rest = rest[os.write(fd, rest) :]
+
+    def close(self) -> None:
+        self.jobs.close()
+        self.results.close()
+
+
+def serve(conn: Channel, build_delay: float, numba_cache_dir: str | None) -> None:
     """A worker process's main function: warm up, say ready, then run jobs until told to stop."""
     global _warmed, _build_delay
     os.environ["NUMBA_NUM_THREADS"] = "1"
@@ -114,6 +148,7 @@ def _guarded(fn: Any) -> Any:
         except Exception as exc:
             message = str(getattr(exc, "message", exc))
             raise RemoteError(type(exc).__name__, getattr(exc, "field", None), message) from None
+
     return run
 
 
@@ -166,6 +201,16 @@ def sleep_job(seconds: float) -> Result:
     """Test hook: a job that only takes time."""
     time.sleep(seconds)
     return b"", ()
+
+
+def bytes_job(n: int, salt: int = 0) -> Result:
+    """Test hook: ``n`` bytes of a pattern that depends on ``salt`` (see :func:`pattern`)."""
+    return pattern(n, salt), ()
+
+
+def pattern(n: int, salt: int = 0) -> bytes:
+    block = bytes((i * 7 + salt) & 0xFF for i in range(251))  # 251: prime, so frames do not align with it
+    return (block * (n // len(block) + 1))[:n]
 
 
 def crash_job() -> Result:

@@ -1,0 +1,39 @@
+"""The pool's result framing: results of any size (empty, around the 1 MiB pipe and read buffer,
+several MiB) arrive whole and in order, from every worker, however the reads split them."""
+
+from __future__ import annotations
+
+import asyncio
+import random
+
+from server import worker
+from server.pool import WorkerPool
+
+MIB = 1 << 20
+
+
+def test_results_of_every_size_arrive_intact() -> None:
+    sizes = [0, 1, 3, 4, 5, 100_000, MIB - 12, MIB - 4, MIB, MIB + 1, 3 * MIB + 7, 9 * MIB + 3, 200_000, 17]
+    rng = random.Random(4)
+    sizes += [rng.choice([rng.randrange(0, 300_000), rng.randrange(0, 2 * MIB)]) for _ in range(60)]
+
+    async def go() -> None:
+        pool = WorkerPool(2, queue_limit=1000, job_timeout=120.0)
+        await pool.start()
+        try:
+            while not pool.ready:
+                await asyncio.sleep(0.05)
+            results = await asyncio.gather(
+                *(pool.run(("bytes", i), worker.bytes_job, n, i) for i, n in enumerate(sizes))
+            )
+            for i, (n, (data, timings)) in enumerate(zip(sizes, results, strict=True)):
+                assert len(data) == n, (i, n, len(data))
+                assert data == worker.pattern(n, i), i
+                assert timings == ()
+            # and the pool still works afterwards (buffers shrunk back, nothing left over)
+            data, _ = await pool.run("after", worker.bytes_job, 1000, 99)
+            assert data == worker.pattern(1000, 99)
+        finally:
+            await pool.close()
+
+    asyncio.run(go())

@@ -65,8 +65,9 @@ from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit
+from numba import njit, types
 from numba.cpython.unsafe.numbers import trailing_zeros as _trailing_zeros
+from numba.extending import intrinsic
 
 from .blocks import RENDER_CLASSES
 from .coords import PADDED_SIZE
@@ -239,164 +240,282 @@ _TGROUP = np.zeros(256, np.int64)
 _TGROUP[_TRANSLUCENT_IDS] = np.arange(1, _TRANSLUCENT_IDS.size + 1)
 
 
+@intrinsic
+def _ctpop_intrinsic(typingctx, src):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    """Population count as one LLVM ctpop (a single instruction with POPCNT)."""
+    if not isinstance(src, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.ctpop(args[0])
+
+    return src(src), codegen
+
+
+_ctpop: Any = _ctpop_intrinsic  # Any for the same reason as ``_ctz``
+
+
 @njit(cache=True)
-def _popcount(v: int) -> int:  # pragma: no cover - numba
-    v = v - ((v >> 1) & 0x5555555555555555)
-    v = (v & 0x3333333333333333) + ((v >> 2) & 0x3333333333333333)
-    v = (v + (v >> 4)) & 0x0F0F0F0F0F0F0F0F
-    return ((v * 0x0101010101010101) & 0xFFFFFFFFFFFFFFFF) >> 56
+def _load8(words, o):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    """The 8 bytes at byte offset ``o`` (unsigned) of ``words`` as one little-endian u64 (two aligned
+    loads)."""
+    w = o >> np.uint64(3)  # unsigned: no negative-index wraparound per load
+    sh = (o & np.uint64(7)) << np.uint64(3)
+    # ``<< 1 << (63 - sh)``: a shift by 64 when ``sh`` is 0 would be undefined.
+    return (words[w] >> sh) | ((words[w + 1] << np.uint64(1)) << (np.uint64(63) - sh))
+
+
+@njit(cache=True)
+def _lanes8(lanes, v):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    """Class masks of 8 voxels (the bytes of ``v``): opaque at bits 0..7, non-air 21..28, translucent 42..49.
+
+    ``lanes[b]`` holds block ``b``'s three class bits at 0, 21 and 42. A word of one block (air above
+    the ground, rock below it: most words) costs one table load instead of eight.
+    """
+    b0 = v & np.uint64(0xFF)
+    if v == b0 * np.uint64(0x0101010101010101):
+        return lanes[b0] * np.int64(0xFF)
+    x = lanes[b0]
+    for k in range(1, 8):
+        x |= lanes[(v >> np.uint64(8 * k)) & np.uint64(0xFF)] << k
+    return x
+
+
+@njit(cache=True)
+def _shift(v, d):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    """``v >> d`` for d >= 0, else ``v << -d``."""
+    return v >> d if d >= 0 else v << -d
 
 
 @njit(cache=True)
 def _culled_kernel(vox, classes, lanes, tgroup, lut):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
     """Culled faces of a padded chunk -> quads ``uint8[n, 8]`` per pass (opaque, cutout, translucent).
 
-    Bitmask algorithm: per padded (x, y) row, a 34-bit mask along z of opaque and of non-air voxels.
-    Visible faces of a row are ``solid & ~opaque(neighbour row)``, minus translucent faces whose
-    neighbour is the same block (one mask per translucent block); the 3x3 ring of an AO lookup is three
-    3-bit slices of neighbouring rows (x and y faces) or nine single bits (z faces).
+    Bitmask algorithm: per padded (x, y) row, a 34-bit mask along z of opaque, non-air and translucent
+    voxels, read 8 voxels (one u64 word) at a time. Visible faces of a row are ``solid & ~opaque(
+    neighbour row)``, minus translucent faces whose neighbour is the same block (one mask per
+    translucent block). A first pass over the rows keeps those that show a face, with their 6 face
+    masks, their 3x3 neighbourhood of opaque rows and the exact quad count of each pass; the face loop
+    then reads the AO ring of a face from that neighbourhood: three 3-bit slices (x and y faces) or
+    eight single bits (z faces). ``vox`` must be C-contiguous. ``classes`` is unused (a face's pass
+    follows from the masks); it stays in the signature for callers.
     """
     n = vox.shape[0]
-    h = n // 2  # 17: a row is read as two halves of 17 voxels
-    m17 = (np.int64(1) << h) - 1
+    words = vox.reshape(-1).view(np.uint64)  # 34^3 = 8 * 4913 bytes
+    m16 = np.int64(0xFFFF)
+    m18 = np.int64(0x3FFFF)
+    m34 = np.int64(0x3FFFFFFFF)
     opq = np.empty((n, n), np.int64)
     solid = np.empty((n, n), np.int64)
     trans = np.empty((n, n), np.int64)
-    ngroups = 0
-    for b in range(256):
-        ngroups = max(ngroups, tgroup[b])
-    group = np.zeros((max(ngroups, 1), n, n), np.int64)
     any_trans = False
     for i in range(n):
         for j in range(n):
-            row = vox[i, j]
-            # ``lanes[b]`` holds opaque at bit 0, non-air at bit 21, translucent at bit 42: one table
-            # load, shift and or per voxel build all three masks of a half row at once.
-            a = np.int64(0)
-            z = np.int64(0)
-            for k in range(h):
-                a |= lanes[row[k]] << k
-                z |= lanes[row[k + h]] << k
-            opq[i, j] = (a & m17) | ((z & m17) << h)
-            solid[i, j] = ((a >> 21) & m17) | (((z >> 21) & m17) << h)
-            t = ((a >> 42) & m17) | (((z >> 42) & m17) << h)
+            # A row is read as 8-voxel words, then as two lane sets: voxels 0..15 in ``a``, 16..33 in
+            # ``z`` (see ``_lanes8`` for the three 21-bit lanes), unless it is all one block.
+            o = np.uint64((i * n + j) * n)
+            v0 = _load8(words, o)
+            v1 = _load8(words, o + np.uint64(8))
+            v2 = _load8(words, o + np.uint64(16))
+            v3 = _load8(words, o + np.uint64(24))
+            e0 = vox[i, j, 32]
+            e1 = vox[i, j, 33]
+            if v0 == v1 and v0 == v2 and v0 == v3 and v0 == np.uint64(e0) * np.uint64(0x0101010101010101) and e1 == e0:
+                # A row of one block (most rows of air above the ground and of rock below it).
+                lane = lanes[e0]
+                opq[i, j] = (lane & 1) * m34
+                solid[i, j] = ((lane >> 21) & 1) * m34
+                t = ((lane >> 42) & 1) * m34
+            else:
+                a = _lanes8(lanes, v0) | (_lanes8(lanes, v1) << 8)
+                z = _lanes8(lanes, v2) | (_lanes8(lanes, v3) << 8) | (lanes[e0] << 16) | (lanes[e1] << 17)
+                opq[i, j] = (a & m16) | ((z & m18) << 16)
+                solid[i, j] = ((a >> 21) & m16) | (((z >> 21) & m18) << 16)
+                t = ((a >> 42) & m16) | (((z >> 42) & m18) << 16)
             trans[i, j] = t
-            if t != 0:
-                any_trans = True
-                for k in range(n):
-                    g = tgroup[row[k]]
-                    if g != 0:
-                        group[g - 1, i, j] |= np.int64(1) << k
+            any_trans |= t != 0
+    # One mask per translucent block, only for chunks that hold any (most chunks have none).
+    ngroups = 1
+    if any_trans:
+        for b in range(256):
+            ngroups = max(ngroups, tgroup[b])
+    group = np.zeros((ngroups, n, n) if any_trans else (1, 1, 1), np.int64)
+    if any_trans:
+        for i in range(n):
+            for j in range(n):
+                if trans[i, j] != 0:
+                    for k in range(n):
+                        g = tgroup[vox[i, j, k]]
+                        if g != 0:
+                            group[g - 1, i, j] |= np.int64(1) << k
     interior = np.int64(0x1FFFFFFFE)
-    n_opq = 0
-    n_other = 0
-    # Rows with at least one voxel that has a non-opaque neighbour: the only rows that can show faces.
-    row_i = np.empty((n - 2) * (n - 2), np.int64)
-    row_j = np.empty((n - 2) * (n - 2), np.int64)
+    # Rows that show a face, with their 6 visible-face masks; the exact quad count of each pass, so the
+    # outputs are allocated once at their final size.
+    nmax = (n - 2) * (n - 2)
+    # Per shown row: its flat index ``n * i + j`` (unsigned, so the face loop's lookups of neighbouring
+    # rows need no negative-index wraparound), its xy quad fields and its 6 face masks.
+    rij = np.empty(nmax, np.uint64)
+    rxy = np.empty(nmax, np.uint64)
+    cands = np.empty((nmax, 6), np.int64)
     nrows = 0
+    count0 = 0
+    count1 = 0
+    count2 = 0
     for i in range(1, n - 1):
+        # The 4 neighbouring opaque rows: ``w01``, ``w21`` at x = i -+ 1, ``w10``, ``w12`` at y = j -+ 1.
+        w10, w11 = opq[i, 0], opq[i, 1]
         for j in range(1, n - 1):
-            o = opq[i, j]
-            enclosed = opq[i + 1, j] & opq[i - 1, j] & opq[i, j + 1] & opq[i, j - 1] & (o >> 1) & (o << 1)
-            if solid[i, j] & ~enclosed & interior:
-                row_i[nrows] = i
-                row_j[nrows] = j
+            w01, w21, w12 = opq[i - 1, j], opq[i + 1, j], opq[i, j + 1]
+            o = w11
+            s = solid[i, j]
+            enclosed = w21 & w01 & w12 & w10 & (o >> 1) & (o << 1)
+            if s & ~enclosed & interior != 0:
+                t = trans[i, j]
+                for f in range(6):
+                    if f == 0:
+                        nbr = w21
+                    elif f == 1:
+                        nbr = w01
+                    elif f == 2:
+                        nbr = w12
+                    elif f == 3:
+                        nbr = w10
+                    elif f == 4:
+                        nbr = o >> 1
+                    else:
+                        nbr = o << 1
+                    cand = s & ~nbr & interior
+                    if any_trans and (cand & t) != 0:
+                        hidden = np.int64(0)
+                        for g in range(ngroups):
+                            mine = group[g, i, j]
+                            if f == 0:
+                                other = group[g, i + 1, j]
+                            elif f == 1:
+                                other = group[g, i - 1, j]
+                            elif f == 2:
+                                other = group[g, i, j + 1]
+                            elif f == 3:
+                                other = group[g, i, j - 1]
+                            elif f == 4:
+                                other = mine >> 1
+                            else:
+                                other = mine << 1
+                            hidden |= mine & other
+                        cand &= ~hidden
+                    cands[nrows, f] = cand
+                if s == o:  # an all-opaque row: every face is in the opaque pass
+                    # Interior masks use bits 1..32, so two of them fit one 64-bit popcount.
+                    for f in range(0, 6, 2):
+                        count0 += _ctpop((cands[nrows, f] >> 1) | (cands[nrows, f + 1] << 31))
+                else:
+                    cu = s & ~o & ~t
+                    for f in range(6):
+                        count0 += _ctpop(cands[nrows, f] & o)
+                        count1 += _ctpop(cands[nrows, f] & cu)
+                        count2 += _ctpop(cands[nrows, f] & t)
+                rij[nrows] = np.uint64(i * n + j)
+                rxy[nrows] = np.uint64(i - 1) | (np.uint64(j - 1) << np.uint64(8))
                 nrows += 1
-                n_opq += _popcount(o & interior)
-                n_other += _popcount(solid[i, j] & ~o & interior)
-    # One buffer of packed quads (one little-endian u64 = the 8 quad bytes), three regions: switching
-    # arrays in the loop would cost refcounting per face.
-    base1 = 6 * n_opq
-    base2 = 6 * (n_opq + n_other)
-    out = np.empty(6 * (n_opq + 2 * n_other), np.uint64)
-    q0 = 0
-    q1 = base1
-    q2 = base2
+            w10, w11 = w11, w12
+    # One buffer of packed quads (one little-endian u64 = the 8 quad bytes), three exact regions.
+    out = np.empty(count0 + count1 + count2, np.uint64)
+    pos = np.zeros(3, np.uint64)
+    pos[1] = count0
+    pos[2] = count0 + count1
+    masks = np.empty(3, np.int64)
+    voxf = vox.reshape(-1)
+    opqf = opq.reshape(-1)
+    solidf = solid.reshape(-1)
+    transf = trans.reshape(-1)
+    un = np.uint64(n)
+    one = np.uint64(1)
     for f in range(6):
         fword = (np.uint64(f) << np.uint64(24)) | np.uint64(0x0001010000000000)
+        # The flat offsets of the three ring rows of x and y faces (3-bit slices at k - 1) from the
+        # row's index, as unsigned (wrapping) numbers: (i + 1, j - 1 .. j + 1) for POS_X, and so on.
+        if f == 0:
+            d0, d1, d2 = un - one, un, un + one
+        elif f == 1:
+            d0, d1, d2 = -un - one, -un, -un + one
+        elif f == 2:
+            d0, d1, d2 = -un + one, one, un + one
+        else:
+            d0, d1, d2 = -un - one, -one, un - one
         for r in range(nrows):
-            i = row_i[r]
-            j = row_j[r]
-            if f == 0:
-                nb = opq[i + 1, j]
-            elif f == 1:
-                nb = opq[i - 1, j]
-            elif f == 2:
-                nb = opq[i, j + 1]
-            elif f == 3:
-                nb = opq[i, j - 1]
-            elif f == 4:
-                nb = opq[i, j] >> 1
-            else:
-                nb = opq[i, j] << 1
-            cand = solid[i, j] & ~nb & interior
-            if any_trans and (cand & trans[i, j]) != 0:
-                hidden = np.int64(0)
-                for g in range(ngroups):
-                    mine = group[g, i, j]
-                    if f == 0:
-                        other = group[g, i + 1, j]
-                    elif f == 1:
-                        other = group[g, i - 1, j]
-                    elif f == 2:
-                        other = group[g, i, j + 1]
-                    elif f == 3:
-                        other = group[g, i, j - 1]
-                    elif f == 4:
-                        other = mine >> 1
-                    else:
-                        other = mine << 1
-                    hidden |= mine & other
-                cand &= ~hidden
+            cand = cands[r, f]
             if cand == 0:
                 continue
-            row = vox[i, j]
-            lut_f = lut[f]
-            xy = np.uint64(i - 1) | (np.uint64(j - 1) << np.uint64(8)) | fword
-            if f < 2:
-                ii = i + 1 if f == 0 else i - 1
-                r0 = opq[ii, j - 1]
-                r1 = opq[ii, j]
-                r2 = opq[ii, j + 1]
-            elif f < 4:
-                jj = j + 1 if f == 2 else j - 1
-                r0 = opq[i - 1, jj]
-                r1 = opq[i, jj]
-                r2 = opq[i + 1, jj]
-            while cand != 0:
-                k = _ctz(cand)
-                cand &= cand - 1
-                b = row[k]
-                if f < 4:
-                    sh = k - 1
-                    ring = ((r0 >> sh) & 7) | (((r1 >> sh) & 7) << 3) | (((r2 >> sh) & 7) << 6)
-                else:
-                    kk = k + 1 if f == 4 else k - 1
-                    ring = np.int64(0)
-                    for t in range(3):
-                        for w in range(3):
-                            ring |= ((opq[i - 1 + t, j - 1 + w] >> kk) & 1) << (3 * t + w)
-                word = (
-                    xy
-                    | (np.uint64(k - 1) << np.uint64(16))
-                    | (np.uint64(b) << np.uint64(32))
-                    | (np.uint64(lut_f[ring]) << np.uint64(56))
-                )
-                c = classes[b]
-                if c == 1:
-                    out[q0] = word
-                    q0 += 1
-                elif c == 2:
-                    out[q1] = word
-                    q1 += 1
-                else:
-                    out[q2] = word
-                    q2 += 1
-    return (
-        out[0:q0].copy().view(np.uint8).reshape(q0, 8),
-        out[base1:q1].copy().view(np.uint8).reshape(q1 - base1, 8),
-        out[base2:q2].copy().view(np.uint8).reshape(q2 - base2, 8),
-    )
+            ij = rij[r]
+            xy = rxy[r] | fword
+            base = ij * un
+            if f < 4:
+                r0 = opqf[ij + d0]
+                r1 = opqf[ij + d1]
+                r2 = opqf[ij + d2]
+            else:
+                # z faces: the ring's 8 outer rows (the centre is unused), pre-shifted so that bit k
+                # is the voxel at k +- 1.
+                sz = 1 if f == 4 else -1
+                a0 = _shift(opqf[ij - un - one], sz)
+                a1 = _shift(opqf[ij - un], sz)
+                a2 = _shift(opqf[ij - un + one], sz)
+                b0 = _shift(opqf[ij - one], sz)
+                b2 = _shift(opqf[ij + one], sz)
+                c0 = _shift(opqf[ij + un - one], sz)
+                c1 = _shift(opqf[ij + un], sz)
+                c2 = _shift(opqf[ij + un + one], sz)
+            o = opqf[ij]
+            s = solidf[ij]
+            if s == o:
+                masks[0] = cand
+                npass = 1
+            else:
+                t = transf[ij]
+                masks[0] = cand & o
+                masks[1] = cand & s & ~o & ~t
+                masks[2] = cand & t
+                npass = 3
+            for p in range(npass):
+                m = masks[p]
+                q = pos[p]
+                while m != 0:
+                    k = _ctz(m)
+                    m &= m - 1
+                    if f < 4:
+                        sh = k - 1
+                        ring = ((r0 >> sh) & 7) | (((r1 >> sh) & 7) << 3) | (((r2 >> sh) & 7) << 6)
+                    else:
+                        ring = (
+                            ((a0 >> k) & 1)
+                            | (((a1 >> k) & 1) << 1)
+                            | (((a2 >> k) & 1) << 2)
+                            | (((b0 >> k) & 1) << 3)
+                            | (((b2 >> k) & 1) << 5)
+                            | (((c0 >> k) & 1) << 6)
+                            | (((c1 >> k) & 1) << 7)
+                            | (((c2 >> k) & 1) << 8)
+                        )
+                    uk = np.uint64(k)
+                    out[q] = (
+                        xy
+                        | ((uk - np.uint64(1)) << np.uint64(16))
+                        | (np.uint64(voxf[base + uk]) << np.uint64(32))
+                        | (np.uint64(lut[f, ring]) << np.uint64(56))
+                    )
+                    q += np.uint64(1)
+                pos[p] = q
+    quads = out.view(np.uint8).reshape(out.size, 8)
+    return quads[0:count0], quads[count0 : count0 + count1], quads[count0 + count1 :]
+
+
+@njit(cache=True)
+def _culled(vox, mode):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    """``_culled_kernel`` with its tables as module constants (``mode`` 0: ao=4, 1: ao=3).
+
+    Two arguments instead of five: each array argument costs the call ~0.3 us of type checks.
+    """
+    return _culled_kernel(vox, _CLASSES, _LANES, _TGROUP, _AO_LUT[mode])
 
 
 @njit(cache=True)
@@ -607,8 +726,7 @@ def mesh_chunk(padded: npt.NDArray[np.uint8], *, ao: int = 4, mesher: str = "cul
         and bool((flat == b0).all())
     ):
         return ChunkMesh(_EMPTY_SUB, _EMPTY_SUB, _EMPTY_SUB, int(ao), str(mesher))
-    lut = _AO_LUT[0 if ao == 4 else 1]
-    subs = _culled_kernel(vox, _CLASSES, _LANES, _TGROUP, lut)
+    subs = _culled(vox, 0 if ao == 4 else 1)
     if mesher == "greedy":
         subs = tuple(_greedy_one(s, *_GREEDY_AXES) for s in subs)
     return ChunkMesh(SubMesh(subs[0]), SubMesh(subs[1]), SubMesh(subs[2]), int(ao), str(mesher))

@@ -181,6 +181,18 @@ def _scratch(size: int) -> U8:
     return buf[:size]
 
 
+_NO_QUADS: Final = np.zeros((0, 8), np.uint8)  # writable, unlike the mesher's shared empty array
+
+
+def _plain(quads: U8) -> U8 | None:
+    """``quads`` if it is writable and C-contiguous, as the mesher returns them (one compiled type for
+    the kernel), an empty writable array for any empty one, else None."""
+    flags = quads.flags
+    if flags.c_contiguous and flags.writeable:
+        return quads
+    return _NO_QUADS if quads.shape[0] == 0 else None
+
+
 def _coord(coord: object) -> ChunkCoord:
     if not isinstance(coord, tuple) or len(coord) != 3:
         raise OptionError("coord", f"must be a ChunkCoord or (cx, cy, cz), got {coord!r}")
@@ -223,20 +235,20 @@ def _fill_compact(quads, base, kuw, kvw, flip, verts, idx):  # type: ignore[no-u
         _fill_indices(idx, q, flip[packed])
 
 
-def _unit_tables() -> tuple[npt.NDArray[np.uint64], ...]:
-    """Tables for 1x1 quads (every culled quad): whole w0 offsets, w1 (u, v) bits, AO level fields."""
-    unit0 = (_W0_BASE + _W0_KU + _W0_KV).reshape(-1).astype(np.uint64)  # [4 * face + corner]
-    uv1 = np.array([0, 1 << 16, (1 << 16) | (1 << 22), 1 << 22], np.uint64)
-    levels = np.zeros((256, 4), np.uint64)
+def _unit_tables() -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.uint64]]:
+    """Tables for 1x1 quads (every culled quad): w0 minus the cell, w1 (u, v) bits."""
+    unit0 = (_W0_BASE + _W0_KU + _W0_KV).astype(np.uint64)  # [face, corner]
+    levels = np.zeros((256, 4), np.uint64)  # the AO level field of each corner
     for packed in range(256):
         for c in range(4):
             levels[packed, c] = ((packed >> (2 * c)) & 3) << 23
-    # Index pairs (two u16 per u32 word) relative to the quad's first vertex: [not flipped, flipped].
-    pairs = np.array([[0 | 1 << 16, 2 | 0 << 16, 2 | 3 << 16], [0 | 1 << 16, 3 | 1 << 16, 2 | 3 << 16]], np.uint64)
-    return unit0, uv1, levels, pairs
+    # [256 * face + packed AO, corner]: one load per vertex (24 KiB, so it stays in L1).
+    w0 = (unit0[:, None, :] + levels[None]).reshape(6 * 256, 4).astype(np.uint32)
+    uv1 = np.array([0, 1 << 16, (1 << 16) | (1 << 22), 1 << 22], np.uint64)
+    return w0, uv1
 
 
-_UNIT0, _UV1, _LEVELS, _PAIRS = _unit_tables()
+_W0_UNIT, _UV1 = _unit_tables()
 
 
 def warm_up_kernels() -> None:
@@ -263,36 +275,89 @@ def warm_up_kernels() -> None:
 
 
 @njit(cache=True)
-def _fill_compact_unit(quads64, unit0, uv1, levels, flip, pairs, verts32, idx32, wide):  # type: ignore[no-untyped-def]  # pragma: no cover
+def _unit_vertices(word, verts32, b):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    """The 4 compact vertices, from vertex ``b``, of the 1x1 quad packed in ``word``; its AO byte."""
+    m8 = np.uint64(0xFF)
+    cell = (word & m8) | (((word >> np.uint64(8)) & m8) << np.uint64(6))
+    cell |= ((word >> np.uint64(16)) & m8) << np.uint64(12)
+    packed = word >> np.uint64(56)
+    fp = (((word >> np.uint64(24)) & m8) << np.uint64(8)) | packed
+    w1 = ((word >> np.uint64(32)) & m8) | (packed << np.uint64(8))
+    for c in range(4):
+        # u32 stores only: sections are 4-aligned, and one view type means one compiled version.
+        verts32[2 * (b + c)] = np.uint32(cell + _W0_UNIT[fp, c])
+        verts32[2 * (b + c) + 1] = np.uint32(w1 | _UV1[c])
+    return packed
+
+
+@njit(cache=True)
+def _fill_compact_unit(quads64, verts32, idx32, wide):  # type: ignore[no-untyped-def]  # pragma: no cover
     """Compact vertices of 1x1 quads; ``idx32`` holds uint32 indices if ``wide``, else uint16 pairs.
 
-    Returns False, having written garbage, at the first quad that is not 1x1.
+    Returns False, having written nothing, if a quad is not 1x1. The tables are module constants,
+    frozen into the compiled code, and the common loop has no branch: twice as fast as testing each
+    quad and looking its index pairs up.
     """
-    m8 = np.uint64(0xFF)
-    for q in range(quads64.shape[0]):
-        word = quads64[q]  # the 8 quad bytes: x, y, z, face, block, su, sv, ao_packed
-        if (word >> np.uint64(40)) & np.uint64(0xFFFF) != np.uint64(0x0101):
-            return False
-        cell = (word & m8) | (((word >> np.uint64(8)) & m8) << np.uint64(6))
-        cell |= ((word >> np.uint64(16)) & m8) << np.uint64(12)
-        f4 = ((word >> np.uint64(24)) & m8) * np.uint64(4)
-        packed = word >> np.uint64(56)
-        w1 = ((word >> np.uint64(32)) & m8) | (packed << np.uint64(8))
+    n = quads64.shape[0]
+    bad = np.uint64(0)
+    for q in range(n):  # the quad bytes are x, y, z, face, block, su, sv, ao_packed
+        bad |= ((quads64[q] >> np.uint64(40)) & np.uint64(0xFFFF)) ^ np.uint64(0x0101)
+    if bad != 0:
+        return False
+    if wide:
+        for q in range(n):
+            _fill_indices(idx32, q, _FLIP[_unit_vertices(quads64[q], verts32, 4 * q)])
+        return True
+    for q in range(n):
         b = 4 * q
-        for c in range(4):
-            # u32 views only: sections are 4-aligned, and one view type means one compiled version.
-            verts32[2 * (b + c)] = np.uint32(cell + unit0[f4 + c] + levels[packed, c])
-            verts32[2 * (b + c) + 1] = np.uint32(w1 | uv1[c])
-        if wide:
-            _fill_indices(idx32, q, flip[packed])
-            continue
-        fl = 1 if flip[packed] else 0
-        base = np.uint64(b | (b << 16))  # b + 3 <= 65535, so the low half never carries
+        flipped = np.uint64(_FLIP[_unit_vertices(quads64[q], verts32, b)])
+        # Two u16 indices per u32 word, relative to the quad's first vertex b (b + 3 <= 65535, so the
+        # low half never carries): (0, 1), (2, 0) or (3, 1) if flipped, (2, 3).
+        base = np.uint64(b | (b << 16))
         i = 3 * q
-        idx32[i] = np.uint32(pairs[fl, 0] + base)
-        idx32[i + 1] = np.uint32(pairs[fl, 1] + base)
-        idx32[i + 2] = np.uint32(pairs[fl, 2] + base)
+        idx32[i] = np.uint32(base + np.uint64(0x10000))
+        idx32[i + 1] = np.uint32(base + np.uint64(2) + flipped * np.uint64(0x10001))
+        idx32[i + 2] = np.uint32(base + np.uint64(0x30002))
     return True
+
+
+@njit(cache=True)
+def _encode_unit(q0, q1, q2, out, head):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    """The whole compact payload of a mesh of 1x1 quads, header included, into ``out``: its size.
+
+    ``head``: the header's u32 words 2..6 (generator version, cx, cy, cz, layout/ao/mesher/stride).
+    One call with the layout computed here costs less than the Python it replaces (~3 us a chunk).
+    Returns -1 if a quad is not 1x1. ``out`` must hold 92 + 56 bytes a quad.
+    """
+    out32 = out.view(np.uint32)
+    cursor = MESH_HEADER_SIZE
+    for p in range(3):
+        quads = q0 if p == 0 else (q1 if p == 1 else q2)
+        nq = quads.shape[0]
+        vc = 4 * nq
+        wide = vc > 0x10000
+        voff = cursor
+        ioff = voff + 8 * vc  # every section is a multiple of 4 bytes: no padding
+        cursor = ioff + 6 * nq * (4 if wide else 2)
+        rec = 8 + 5 * p  # the pass's record, in u32 words
+        out32[rec] = vc
+        out32[rec + 1] = 6 * nq
+        out32[rec + 2] = voff
+        out32[rec + 3] = ioff
+        out32[rec + 4] = 4 if wide else 2  # index_size, then 3 reserved zero bytes
+        if nq and not _fill_compact_unit(
+            quads.reshape(-1).view(np.uint64),
+            out32[voff >> 2 : ioff >> 2],
+            out32[ioff >> 2 : cursor >> 2],
+            wide,
+        ):
+            return -1
+    out32[0] = 0x4D575856  # b"VXWM"
+    out32[1] = FORMAT_VERSION | (MESH_HEADER_SIZE << 16)
+    for w in range(5):
+        out32[2 + w] = head[w]
+    out32[7] = cursor
+    return cursor
 
 
 @njit(cache=True)
@@ -326,6 +391,18 @@ def _fill_indices(idx, q, flipped):  # type: ignore[no-untyped-def]  # pragma: n
         idx[i + 3], idx[i + 4], idx[i + 5] = b, b + 2, b + 3
 
 
+def _encode_culled_compact(mesh: ChunkMesh, cc: ChunkCoord) -> bytes | None:
+    """The compact payload of a culled mesh in one kernel call, or None for the general path (quads
+    not all 1x1, or arrays that are not the mesher's own writable C-contiguous ones)."""
+    q0, q1, q2 = _plain(mesh.opaque.quads), _plain(mesh.cutout.quads), _plain(mesh.translucent.quads)
+    if q0 is None or q1 is None or q2 is None:
+        return None
+    buf = _scratch(MESH_HEADER_SIZE + 56 * (q0.shape[0] + q1.shape[0] + q2.shape[0]))
+    head = (GENERATOR_VERSION, cc.cx & 0xFFFFFFFF, cc.cy & 0xFFFFFFFF, cc.cz & 0xFFFFFFFF, mesh.ao << 8 | 8 << 24)
+    size = _encode_unit(q0, q1, q2, buf, head)
+    return None if size < 0 else buf[:size].tobytes()
+
+
 def encode_mesh(mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, layout: str = "compact") -> bytes:
     """Encode a chunk mesh as a wire v1 mesh payload (``layout`` ``"compact"`` or ``"standard"``)."""
     if layout not in LAYOUTS:
@@ -333,6 +410,10 @@ def encode_mesh(mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, la
     if not isinstance(mesh, ChunkMesh):
         raise OptionError("mesh", f"must be a ChunkMesh, got {type(mesh).__name__}")
     cc = _coord(coord)
+    if layout == "compact" and mesh.mesher == "culled" and mesh.ao in AO_MODES:
+        payload = _encode_culled_compact(mesh, cc)
+        if payload is not None:
+            return payload
     lay = LAYOUTS.index(layout)
     stride = _STRIDES[lay]
     fields: list[int] = []
@@ -362,7 +443,7 @@ def encode_mesh(mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, la
         if lay == 0 and mesh.mesher == "culled":
             quads64 = np.ascontiguousarray(sub.quads).reshape(-1).view(np.uint64)
             v32, i32 = vbytes.view(np.uint32), ibytes.view(np.uint32)
-            if _fill_compact_unit(quads64, _UNIT0, _UV1, _LEVELS, _FLIP, _PAIRS, v32, i32, isz == 4):
+            if _fill_compact_unit(quads64, v32, i32, isz == 4):
                 continue
         idx = ibytes.view(np.uint16 if isz == 2 else np.uint32)
         if lay == 0:

@@ -3,12 +3,16 @@
 Entries are keyed by the body's strong ETag. Each entry holds the identity bytes and, once computed,
 its content-coded variants (gzip, zstd); all of them count against the budget, and the whole entry
 is evicted at once (least recently used first). A body larger than the budget is never stored.
+
+An entry is the :class:`~server.service.Body` itself, with its size and variants kept beside it
+in plain dicts (an int, a dict of bytes: not tracked by the cyclic GC), rather than an entry object
+around the body: one GC-tracked object per cached body instead of two, so a cache of 100,000s of
+bodies sets off full collections half as often, and each walks half as many objects.
 """
 
 from __future__ import annotations
 
 import collections
-from dataclasses import dataclass, field
 
 from .service import Body, Encoding
 
@@ -17,17 +21,12 @@ __all__ = ["ResponseCache"]
 _OVERHEAD = 200  # bytes of bookkeeping counted per entry and per variant
 
 
-@dataclass
-class _Entry:
-    body: Body
-    variants: dict[Encoding, bytes] = field(default_factory=dict)
-    size: int = 0
-
-
 class ResponseCache:
     def __init__(self, max_bytes: int) -> None:
         self.max_bytes = max_bytes
-        self._entries: collections.OrderedDict[str, _Entry] = collections.OrderedDict()
+        self._entries: collections.OrderedDict[str, Body] = collections.OrderedDict()
+        self._sizes: dict[str, int] = {}
+        self._variants: dict[str, dict[Encoding, bytes]] = {}
         self._bytes = 0
 
     def __len__(self) -> int:
@@ -39,11 +38,10 @@ class ResponseCache:
         return self._bytes
 
     def get(self, etag: str) -> Body | None:
-        entry = self._entries.get(etag)
-        if entry is None:
-            return None
-        self._entries.move_to_end(etag)
-        return entry.body
+        body = self._entries.get(etag)
+        if body is not None:
+            self._entries.move_to_end(etag)
+        return body
 
     def put(self, body: Body) -> None:
         if body.etag in self._entries:
@@ -52,26 +50,30 @@ class ResponseCache:
         size = len(body.data) + len(body.etag) + _OVERHEAD
         if size > self.max_bytes:
             return
-        self._entries[body.etag] = _Entry(body, size=size)
+        self._entries[body.etag] = body
+        self._sizes[body.etag] = size
         self._bytes += size
         self._evict()
 
     def get_variant(self, etag: str, encoding: Encoding) -> bytes | None:
-        entry = self._entries.get(etag)
-        return None if entry is None else entry.variants.get(encoding)
+        variants = self._variants.get(etag)
+        return None if variants is None else variants.get(encoding)
 
     def put_variant(self, etag: str, encoding: Encoding, data: bytes) -> None:
-        entry = self._entries.get(etag)
-        if entry is None or encoding in entry.variants:
+        if etag not in self._entries:
+            return
+        variants = self._variants.setdefault(etag, {})
+        if encoding in variants:
             return
         extra = len(data) + _OVERHEAD
-        entry.variants[encoding] = data
-        entry.size += extra
+        variants[encoding] = data
+        self._sizes[etag] += extra
         self._bytes += extra
         self._entries.move_to_end(etag)
         self._evict()
 
     def _evict(self) -> None:
         while self._bytes > self.max_bytes and self._entries:
-            _, entry = self._entries.popitem(last=False)
-            self._bytes -= entry.size
+            etag, _ = self._entries.popitem(last=False)
+            self._bytes -= self._sizes.pop(etag)
+            self._variants.pop(etag, None)

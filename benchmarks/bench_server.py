@@ -1,8 +1,15 @@
 """HTTP service benchmark, all figures from one run on this machine.
 
 1. raw pool build rate: distinct surface chunks (compact mesh) built by a WorkerPool directly;
-2. cold HTTP rate: other distinct surface chunks of the same area over HTTP (target >= 80% of 1.);
-   1. and 2. alternate in short rounds (the machine is shared: load drifts between phases);
+2. cold HTTP rate: distinct surface chunks over HTTP (target >= 80% of 1.).
+   1. and 2. are measured in pairs of short rounds over the *same* chunks: each round uses a world
+   seed of its own (so the server's cache holds none of them); the client fetches as many of the
+   round's chunks as it can in ``--cold-seconds``, then the raw pool builds exactly the chunks the
+   client got. The ratio is the median of the per-round ratios. The client (``coldget``, compiled
+   here from the C source below; ``--client wrk`` for wrk), the server's event loop and both sets of
+   pool workers share the machine's cores (2 here): the client's CPU is part of the HTTP figure.
+   Each round reports the CPU per chunk (from /proc) of the server's main process, the client, the
+   raw pool's parent and both sets of workers, and the load average;
 3. cached hits/s of one compact mesh on one uvicorn process (target >= 5,000 req/s), with wrk;
 4. time to the last frame of a radius-6 HTTP stream, cold (nothing cached) and warm (all cached).
 
@@ -20,6 +27,7 @@ import asyncio
 import json
 import os
 import re
+import resource
 import shutil
 import signal
 import socket
@@ -39,6 +47,168 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 SEED = "hello"
 WRK = shutil.which("wrk")
+CC = shutil.which("cc") or shutil.which("gcc")
+
+# The cold rounds' client (compiled at start when a C compiler is there, else wrk is used).
+_COLDGET_C = r"""/* coldget: a minimal HTTP/1.1 load client for bench_server.py's cold rounds.
+ *
+ * Usage: coldget HOST PORT CONNECTIONS SECONDS PATHFILE
+ *
+ * Each of CONNECTIONS keep-alive connections sends one GET at a time, taking the next path of
+ * PATHFILE (one per line, in order), until SECONDS have passed; it prints
+ * "requests N non2xx K bytes B seconds S". Responses must carry Content-Length (the service's
+ * chunk responses do). It does what wrk does for these rounds with less CPU per response: it reads
+ * the head (and what follows it in the same 16 KiB read), then discards the rest of the body inside
+ * the kernel (recv with MSG_TRUNC: counted, not copied) instead of wrk's 8 KiB reads through its
+ * HTTP parser, so more of the machine's two cores is left to the server under test.
+ */
+#define _GNU_SOURCE
+#include <arpa/inet.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+#include <sys/epoll.h>
+#include <sys/socket.h>
+#include <time.h>
+#include <unistd.h>
+
+#define BUF (16 * 1024)
+#define DISCARD (1 << 30)
+
+struct conn {
+    int fd;
+    char *buf;
+    size_t have;      /* header bytes held (until the blank line) */
+    long long remain; /* body bytes still to come; -1 while reading the head */
+};
+
+static char **paths;
+static size_t npaths, next_path;
+static const char *host;
+
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + ts.tv_nsec / 1e9;
+}
+
+static int send_request(struct conn *c) {
+    char req[4096];
+    if (next_path >= npaths) {
+        fprintf(stderr, "coldget: the path list was exhausted\n");
+        exit(3);
+    }
+    int n = snprintf(req, sizeof req, "GET %s HTTP/1.1\r\nHost: %s\r\n\r\n", paths[next_path++], host);
+    if (n <= 0 || n >= (int)sizeof req) return -1;
+    /* a request is small: the socket buffer always takes it whole */
+    return write(c->fd, req, (size_t)n) == n ? 0 : -1;
+}
+
+int main(int argc, char **argv) {
+    if (argc != 6) {
+        fprintf(stderr, "usage: coldget HOST PORT CONNECTIONS SECONDS PATHFILE\n");
+        return 2;
+    }
+    host = argv[1];
+    int port = atoi(argv[2]), nconn = atoi(argv[3]);
+    double seconds = atof(argv[4]);
+    FILE *f = fopen(argv[5], "r");
+    if (!f) { perror("coldget: paths"); return 2; }
+    size_t cap = 1024;
+    paths = malloc(cap * sizeof *paths);
+    char line[4096];
+    while (fgets(line, sizeof line, f)) {
+        line[strcspn(line, "\r\n")] = 0;
+        if (!*line) continue;
+        if (npaths == cap) paths = realloc(paths, (cap *= 2) * sizeof *paths);
+        paths[npaths++] = strdup(line);
+    }
+    fclose(f);
+
+    struct sockaddr_in addr = {.sin_family = AF_INET, .sin_port = htons((unsigned short)port)};
+    if (inet_pton(AF_INET, host, &addr.sin_addr) != 1) {
+        fprintf(stderr, "coldget: HOST must be an IPv4 address\n");
+        return 2;
+    }
+    int ep = epoll_create1(0);
+    struct conn *conns = calloc((size_t)nconn, sizeof *conns);
+    for (int i = 0; i < nconn; i++) {
+        struct conn *c = &conns[i];
+        c->fd = socket(AF_INET, SOCK_STREAM, 0);
+        int one = 1;
+        setsockopt(c->fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+        if (connect(c->fd, (struct sockaddr *)&addr, sizeof addr) != 0) { perror("coldget: connect"); return 1; }
+        fcntl(c->fd, F_SETFL, O_NONBLOCK);
+        c->buf = malloc(BUF);
+        c->remain = -1;
+        struct epoll_event ev = {.events = EPOLLIN, .data.ptr = c};
+        epoll_ctl(ep, EPOLL_CTL_ADD, c->fd, &ev);
+    }
+    long long done = 0, non2xx = 0, bytes = 0;
+    double t0 = now(), end = t0 + seconds;
+    for (int i = 0; i < nconn; i++)
+        if (send_request(&conns[i])) { perror("coldget: write"); return 1; }
+    struct epoll_event evs[64];
+    for (;;) {
+        double left = end - now();
+        if (left <= 0) break;
+        int n = epoll_wait(ep, evs, 64, (int)(left * 1000) + 1);
+        if (n < 0 && errno == EINTR) continue;
+        for (int k = 0; k < n; k++) {
+            struct conn *c = evs[k].data.ptr;
+            for (;;) {
+                ssize_t r;
+                if (c->remain < 0) /* the head: read it */
+                    r = recv(c->fd, c->buf + c->have, BUF - c->have, MSG_DONTWAIT);
+                else /* the body: count it, do not copy it */
+                    r = recv(c->fd, NULL, c->remain < DISCARD ? (size_t)c->remain : DISCARD, MSG_TRUNC | MSG_DONTWAIT);
+                if (r < 0 && (errno == EAGAIN || errno == EINTR)) break;
+                if (r <= 0) { fprintf(stderr, "coldget: the server closed a connection\n"); return 1; }
+                size_t got = (size_t)r, used = 0;
+                if (c->remain < 0) { /* still in the head */
+                    c->have += got;
+                    char *eoh = memmem(c->buf, c->have, "\r\n\r\n", 4);
+                    if (!eoh) {
+                        if (c->have == BUF) { fprintf(stderr, "coldget: response head too large\n"); return 1; }
+                        continue;
+                    }
+                    size_t head = (size_t)(eoh - c->buf) + 4;
+                    if (c->have < 12 || strncmp(c->buf + 9, "2", 1) != 0) non2xx++;
+                    long long len = -1;
+                    for (char *p = c->buf; p < eoh; p++) {
+                        if ((*p == '\n') && strncasecmp(p + 1, "content-length:", 15) == 0) {
+                            len = atoll(p + 16);
+                            break;
+                        }
+                    }
+                    if (len < 0) { fprintf(stderr, "coldget: a response without Content-Length\n"); return 1; }
+                    c->remain = len;
+                    used = head;
+                    got = c->have;
+                    c->have = 0;
+                }
+                long long body = (long long)(got - used);
+                if (body > c->remain) { fprintf(stderr, "coldget: more bytes than Content-Length\n"); return 1; }
+                c->remain -= body;
+                bytes += body;
+                if (c->remain == 0) {
+                    done++;
+                    c->remain = -1;
+                    if (now() < end && send_request(c)) { perror("coldget: write"); return 1; }
+                }
+            }
+        }
+    }
+    double dt = now() - t0;
+    printf("requests %lld non2xx %lld bytes %lld seconds %.6f\n", done, non2xx, bytes, dt);
+    return 0;
+}
+"""
 
 _LUA = """
 local paths = {}
@@ -51,15 +221,36 @@ end
 """
 
 
-def surface_coords(parity: int, n: int, x0: int = 0) -> list[tuple[int, int, int]]:
-    """Distinct chunks at cy=0 (the surface layer over most of the world) from x0 on, x of one parity."""
+def surface_coords(parity: int, n: int, x0: int = 0, step: int = 2) -> list[tuple[int, int, int]]:
+    """Distinct chunks at cy=0 (the surface layer over most of the world): columns of 100 chunks
+    (z -50..49) from x0 + parity on, every ``step``-th x."""
     out = []
     x = x0 + parity
     while len(out) < n:
         for z in range(-50, 50):
             out.append((x, 0, z))
-        x += 2
+        x += step
     return out[:n]
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of one process (its own threads, not its children), from /proc."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def children(pid: int) -> list[int]:
+    with open(f"/proc/{pid}/task/{pid}/children") as f:
+        return [int(x) for x in f.read().split()]
+
+
+def cpu_of(pids: list[int]) -> float:
+    return sum(cpu_seconds(p) for p in pids)
+
+
+def load_average() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def pct(values: list[float], q: float) -> float:
@@ -73,11 +264,12 @@ class RawPool:
 
     def __init__(self, workers: int) -> None:
         from server.pool import WorkerPool
-        from worldgen.seeds import seed_to_int
+        from server.settings import Settings
 
-        self.seed = seed_to_int(SEED)
         self.loop = asyncio.new_event_loop()
-        self.pool = WorkerPool(workers, queue_limit=1_000_000, job_timeout=300.0)
+        # The server's own worker settings (priority included), only the queue is unbounded.
+        nice = Settings().worker_nice
+        self.pool = WorkerPool(workers, queue_limit=1_000_000, job_timeout=300.0, nice=nice)
         self.loop.run_until_complete(self._start())
 
     async def _start(self) -> None:
@@ -88,23 +280,37 @@ class RawPool:
                 raise RuntimeError("the pool workers did not warm up (see their errors)")
             await asyncio.sleep(0.05)
 
-    def burst(self, coords: list[tuple[int, int, int]]) -> dict[str, float]:
-        return self.loop.run_until_complete(self._burst(coords))
+    def burst(self, seed: str, coords: list[tuple[int, int, int]], concurrency: int) -> dict[str, float]:
+        return self.loop.run_until_complete(self._burst(seed, coords, concurrency))
 
-    async def _burst(self, coords: list[tuple[int, int, int]]) -> dict[str, float]:
+    async def _burst(self, seed: str, coords: list[tuple[int, int, int]], concurrency: int) -> dict[str, float]:
+        """Build ``coords`` with ``concurrency`` requests outstanding (as many as the HTTP client's
+        connections: more than the pool's slots, so the workers never wait)."""
         from server import worker
+        from worldgen.seeds import seed_to_int
 
-        t0 = time.perf_counter()
-        results = await asyncio.gather(
-            *(self.pool.run(c, worker.build_mesh, self.seed, c, "compact", 4, "culled") for c in coords)
-        )
-        dt = time.perf_counter() - t0
-        total = sum(len(data) for data, _ in results)
+        s = seed_to_int(seed)  # as the server maps the seed text of a URL
+        todo = iter(coords)
+        total = 0
+
+        async def feed() -> None:
+            nonlocal total
+            for c in todo:
+                data, _ = await self.pool.run((s, c), worker.build_mesh, s, c, "compact", 4, "culled")
+                total += len(data)
+
+        workers = [w.process.pid for w in self.pool._workers if w.process.pid is not None]
+        t0, cpu0, wcpu0 = time.perf_counter(), time.process_time(), cpu_of(workers)
+        await asyncio.gather(*(feed() for _ in range(concurrency)))
+        dt, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+        wcpu = cpu_of(workers) - wcpu0
         return {
             "chunks": len(coords),
             "seconds": dt,
             "chunks_per_s": len(coords) / dt,
             "mean_bytes": total / len(coords),
+            "parent_cpu_us_per_chunk": 1e6 * cpu / len(coords),
+            "worker_cpu_us_per_chunk": 1e6 * wcpu / len(coords),
         }
 
     def close(self) -> None:
@@ -159,9 +365,11 @@ def wrk(
         cmd += ["-H", h]
     if script:
         cmd += ["-s", script]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)  # children reaped so far: wrk's CPU is the change
     out = subprocess.run(
         [*cmd, url], capture_output=True, text=True, env={**os.environ, **(env or {})}, check=True
     ).stdout
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     rate = float(re.search(r"Requests/sec:\s+([\d.]+)", out).group(1))  # type: ignore[union-attr]
     total = int(re.search(r"(\d+) requests in", out).group(1))  # type: ignore[union-attr]
     non2xx = re.search(r"Non-2xx or 3xx responses: (\d+)", out)
@@ -172,29 +380,72 @@ def wrk(
         "non_2xx": int(non2xx.group(1)) if non2xx else 0,
         "p50": lat.get("50", "?"),
         "p99": lat.get("99", "?"),
+        "cpu_s": after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime,
     }  # type: ignore[dict-item]
 
 
 # -- 2. cold HTTP ------------------------------------------------------------------------------
-def cold_http_rate(url: str, coords: list[tuple[int, int, int]], duration: float, connections: int) -> dict[str, float]:
-    paths = [f"/v1/worlds/{SEED}/chunks/{x}/{y}/{z}/mesh" for x, y, z in coords]
+def build_coldget(directory: Path) -> str | None:
+    """Compile the cold rounds' client; None without a C compiler (then wrk is used)."""
+    if not CC:
+        return None
+    src, exe = directory / "coldget.c", directory / "coldget"
+    src.write_text(_COLDGET_C)
+    subprocess.run([CC, "-O2", "-o", str(exe), str(src)], check=True)
+    return str(exe)
+
+
+def coldget(exe: str, url: str, plist: Path, duration: float, connections: int) -> dict[str, Any]:
+    host, port = url.removeprefix("http://").rsplit(":", 1)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    out = subprocess.run([exe, host, port, str(connections), str(duration), str(plist)], capture_output=True, text=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if out.returncode:
+        raise RuntimeError(f"coldget failed ({out.returncode}): {out.stderr.strip()}")
+    f = out.stdout.split()
+    requests, non2xx, seconds = int(f[1]), int(f[3]), float(f[7])
+    return {
+        "req_per_s": requests / seconds,
+        "requests": requests,
+        "non_2xx": non2xx,
+        "cpu_s": after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime,
+    }
+
+
+COLDGET: str | None = None
+"""Path of the compiled cold-round client (set in main)."""
+
+
+def cold_http_rate(
+    url: str, seed: str, coords: list[tuple[int, int, int]], duration: float, connections: int
+) -> dict[str, Any]:
+    """Fetch the chunks in order for ``duration`` seconds; ``chunks`` is how many were answered
+    (wrk's one thread takes the paths in list order, so these are the first ``chunks`` of the list,
+    give or take the requests still in flight at the end)."""
+    paths = [f"/v1/worlds/{seed}/chunks/{x}/{y}/{z}/mesh" for x, y, z in coords]
     n_paths = len(paths)
     with tempfile.TemporaryDirectory() as tmp:
         plist = Path(tmp) / "paths.txt"
         plist.write_text("\n".join(paths) + "\n")
         lua = Path(tmp) / "paths.lua"
         lua.write_text(_LUA)
-        if WRK:
-            r = wrk(url, duration=duration, connections=connections, script=str(lua), env={"BENCH_PATHS": str(plist)})
-            if r["requests"] >= n_paths:
+        if COLDGET or WRK:
+            if COLDGET:
+                r = coldget(COLDGET, url, plist, duration, connections)
+            else:
+                env = {"BENCH_PATHS": str(plist)}
+                r = wrk(url, duration=duration, connections=connections, script=str(lua), env=env)
+            if r["requests"] + connections >= n_paths:
                 raise RuntimeError("the cold path list was exhausted: raise --cold-paths")
+            if r["non_2xx"]:
+                raise RuntimeError(f"{r['non_2xx']} cold requests failed")
             return {
                 "chunks_per_s": r["req_per_s"],
                 "chunks": r["requests"],
-                "non_2xx": r["non_2xx"],
+                "client_cpu_s": r["cpu_s"],
                 "connections": connections,
-                "tool": "wrk",
-            }  # type: ignore[dict-item]
+                "tool": "coldget" if COLDGET else "wrk",
+            }
     return asyncio.run(_cold_httpx(url, paths, duration, connections))
 
 
@@ -279,10 +530,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--raw-chunks", type=int, default=1500, help="chunks per raw round")
     ap.add_argument("--cold-seconds", type=float, default=2.0, help="seconds per cold HTTP round")
-    ap.add_argument("--cold-paths", type=int, default=6000, help="distinct paths per cold HTTP round")
+    ap.add_argument("--cold-paths", type=int, default=12000, help="distinct chunks listed per round")
     ap.add_argument("--cold-connections", type=int, default=8)
+    ap.add_argument(
+        "--client",
+        choices=("coldget", "wrk"),
+        default="coldget",
+        help="cold rounds' client: coldget (built here with cc, cheaper per response) or wrk",
+    )
     ap.add_argument("--hit-seconds", type=float, default=5.0)
     ap.add_argument("--hit-connections", type=int, default=32)
     ap.add_argument("--radius", type=int, default=6)
@@ -292,26 +548,62 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     if a.quick:
-        a.rounds, a.raw_chunks, a.hit_seconds, a.cold_streams, a.warm_streams = 2, 300, 2, 1, 2
+        a.rounds, a.cold_seconds, a.hit_seconds, a.cold_streams, a.warm_streams = 2, 1.0, 2, 1, 2
 
-    fig: dict[str, Any] = {"workers": a.workers, "cpus": os.cpu_count(), "wrk": bool(WRK)}
-    # Raw and cold HTTP alternate in short rounds on fresh chunks of the same area (raw: even x, HTTP:
-    # odd x), so that load from other users of the machine hits both alike; the ratio is the median of
-    # the per-round ratios.
-    span = 2 * max(a.raw_chunks, a.cold_paths) // 100 + 2  # x columns per round (100 chunks each)
+    global COLDGET
+    tools = tempfile.TemporaryDirectory()
+    COLDGET = build_coldget(Path(tools.name)) if a.client == "coldget" else None
+    fig: dict[str, Any] = {
+        "workers": a.workers,
+        "cpus": os.cpu_count(),
+        "wrk": bool(WRK),
+        "cold_client": "coldget" if COLDGET else "wrk" if WRK else "httpx",
+    }
+    # Pairs of rounds over the same chunks: each round has a world seed of its own (nothing of it is
+    # cached anywhere); wrk gets as many of its chunks as it can in --cold-seconds, then the raw pool
+    # builds exactly those. Rounds are short so that load from other users of the machine hits both
+    # alike; the ratio is the median of the per-round ratios.
+    fig["load_average_start"] = load_average()
+    print(f"load average at start: {fig['load_average_start']}", flush=True)
+    run_id = time.time_ns()
+    coords = surface_coords(0, a.cold_paths, step=1)
     raw = RawPool(a.workers)
     proc, url = start_server(a.workers)
     try:
         rounds = []
         for i in range(a.rounds):
-            r = raw.burst(surface_coords(0, a.raw_chunks, i * span))
-            h = cold_http_rate(url, surface_coords(1, a.cold_paths, i * span), a.cold_seconds, a.cold_connections)
+            seed = f"bench-{run_id}-{i}"
+            server_workers = children(proc.pid)
+            cpu0, wcpu0 = cpu_seconds(proc.pid), cpu_of(server_workers)
+            h = cold_http_rate(url, seed, coords, a.cold_seconds, a.cold_connections)
+            time.sleep(0.3)  # the builds still in flight when the client stopped finish here, not in the raw round
+            server_cpu = cpu_seconds(proc.pid) - cpu0
+            server_worker_cpu = cpu_of(server_workers) - wcpu0
+            r = raw.burst(seed, coords[: int(h["chunks"])], max(a.cold_connections, 2 * a.workers))
             rounds.append(
-                {"raw": r["chunks_per_s"], "http": h["chunks_per_s"], "ratio": h["chunks_per_s"] / r["chunks_per_s"]}
+                {
+                    "seed": seed,
+                    "chunks": h["chunks"],
+                    "raw": r["chunks_per_s"],
+                    "http": h["chunks_per_s"],
+                    "ratio": h["chunks_per_s"] / r["chunks_per_s"],
+                    "mean_kib": r["mean_bytes"] / 1024,
+                    "server_cpu_us_per_chunk": 1e6 * server_cpu / h["chunks"],
+                    "raw_parent_cpu_us_per_chunk": r["parent_cpu_us_per_chunk"],
+                    "server_worker_cpu_us_per_chunk": 1e6 * server_worker_cpu / h["chunks"],
+                    "raw_worker_cpu_us_per_chunk": r["worker_cpu_us_per_chunk"],
+                    "client_cpu_us_per_chunk": 1e6 * h.get("client_cpu_s", float("nan")) / h["chunks"],
+                    "load_average": load_average(),
+                }
             )
+            x = rounds[-1]
             print(
-                f"round {i + 1}: raw {r['chunks_per_s']:.0f}, cold HTTP {h['chunks_per_s']:.0f} chunks/s "
-                f"({rounds[-1]['ratio']:.0%}), mean {r['mean_bytes'] / 1024:.0f} KiB",
+                f"round {i + 1}: {x['chunks']} chunks (mean {x['mean_kib']:.0f} KiB): cold HTTP {x['http']:.0f}, "
+                f"raw {x['raw']:.0f} chunks/s ({x['ratio']:.0%}); server main process "
+                f"{x['server_cpu_us_per_chunk']:.0f} us/chunk, client {x['client_cpu_us_per_chunk']:.0f}, raw pool's "
+                f"parent {x['raw_parent_cpu_us_per_chunk']:.0f} us/chunk; workers "
+                f"{x['server_worker_cpu_us_per_chunk']:.0f} (server) and {x['raw_worker_cpu_us_per_chunk']:.0f} (raw) "
+                f"us/chunk; load {x['load_average']}",
                 flush=True,
             )
         raw.close()
@@ -321,10 +613,16 @@ def main() -> None:
             "chunks_per_s": statistics.median(x["http"] for x in rounds),
             "ratio_to_raw": statistics.median(x["ratio"] for x in rounds),
             "connections": a.cold_connections,
+            "server_cpu_us_per_chunk": statistics.median(x["server_cpu_us_per_chunk"] for x in rounds),
+            "client_cpu_us_per_chunk": statistics.median(x["client_cpu_us_per_chunk"] for x in rounds),
         }
+        c = fig["cold_http"]
+        ratios = ", ".join(f"{x['ratio']:.0%}" for x in rounds)
         print(
-            f"raw pool: {fig['raw_pool']['chunks_per_s']:.0f} chunks/s; cold HTTP: "
-            f"{fig['cold_http']['chunks_per_s']:.0f} chunks/s; median ratio {fig['cold_http']['ratio_to_raw']:.0%}",
+            f"raw pool: {fig['raw_pool']['chunks_per_s']:.0f} chunks/s; cold HTTP: {c['chunks_per_s']:.0f} chunks/s "
+            f"(medians); per-round ratios {ratios}; "
+            f"median ratio {c['ratio_to_raw']:.0%}; server main process {c['server_cpu_us_per_chunk']:.0f} us "
+            f"and client {c['client_cpu_us_per_chunk']:.0f} us of CPU per cold chunk",
             flush=True,
         )
         path, size = median_surface_chunk(url)
@@ -351,6 +649,8 @@ def main() -> None:
             proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             proc.kill()
+    fig["load_average_end"] = load_average()
+    print(f"load average at the end: {fig['load_average_end']}", flush=True)
     if a.json:
         a.json.write_text(json.dumps(fig, indent=2) + "\n")
 

@@ -6,6 +6,7 @@ Nothing is created at import time; the pool starts in the lifespan (warming in t
 
 from __future__ import annotations
 
+import gc
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -73,6 +74,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             cache_bytes=lambda: cache.nbytes,
         )
         await pool.start()
+        # Everything alive now (FastAPI, pydantic, numpy, the routes: ~100k objects) lives as long
+        # as the process: keep it out of the collector, whose full passes would otherwise walk it
+        # all, ~30 ms of stalled event loop each, and a share of every request's CPU under load.
+        gc.collect()
+        gc.freeze()
         app.state.pool = pool
         app.state.cache = cache
         app.state.chunks = service
@@ -81,6 +87,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             await pool.close()
+            gc.unfreeze()  # an embedding process (tests) may create and drop many apps
             if shared is not None:
                 await shared.close()
 

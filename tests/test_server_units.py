@@ -91,3 +91,22 @@ def test_create_app_starts_nothing() -> None:
     app = create_app(Settings(workers=1))
     assert not hasattr(app.state, "pool")  # the pool exists only inside the lifespan
     assert "/v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}/mesh" in app.openapi()["paths"]
+
+
+def test_lifespan_freezes_the_startup_heap_and_unfreezes_it_on_shutdown() -> None:
+    """The long-lived start-up objects are kept out of the collector while the app runs (full
+    collections walked them all: ~30 ms of stalled event loop each), and handed back at shutdown."""
+    import asyncio
+    import gc
+
+    from server.app import create_app
+
+    app = create_app(Settings(workers=1))
+
+    async def run() -> int:
+        async with app.router.lifespan_context(app):
+            return gc.get_freeze_count()
+
+    assert gc.get_freeze_count() == 0
+    assert asyncio.run(run()) > 20_000
+    assert gc.get_freeze_count() == 0

@@ -51,3 +51,38 @@ def test_wrapper_matches_kernel() -> None:
         wrapped = meshing._culled(padded, mode)
         for a, b in zip(direct, wrapped, strict=True):
             assert a.shape[1] == 8 and (a == b).all()
+
+
+@pytest.mark.parametrize("block", [Block.AIR, Block.STONE, Block.WATER, Block.OAK_LEAVES])
+def test_uniform_chunks(block: int) -> None:
+    """The kernel-side shortcut for a chunk of one block: no face, except for a cutout block, whose
+    every interior face shows; and one odd voxel in the last word defeats it."""
+    padded = np.full((34, 34, 34), block, np.uint8)
+    mesh = mesh_chunk(padded)
+    ref = sorted(face_key(f) for f in mesh_reference(padded, 4))
+    assert sorted(keys_from_mesh(mesh)) == ref
+    assert (mesh.quad_count == 0) == (block != Block.OAK_LEAVES)
+    odd = padded.copy()
+    odd[33, 33, 33] = Block.DIRT if block != Block.DIRT else Block.AIR
+    assert sorted(keys_from_mesh(mesh_chunk(odd))) == sorted(face_key(f) for f in mesh_reference(odd, 4))
+
+
+def test_fast_and_checked_calls_agree() -> None:
+    """The one-expression check of the common call and the full checks (a non-contiguous array, an
+    int subclass coordinate) give the same bytes; the in-place payload equals the scratch-buffer one."""
+    from worldgen import wire
+
+    padded = runs_padded(np.random.default_rng(6), 12.0)
+    data = encode_mesh(mesh_chunk(padded), (1, -2, 3))
+    strided = np.asfortranarray(padded)
+    assert not strided.flags.c_contiguous
+
+    class Coord(int):
+        pass
+
+    assert encode_mesh(mesh_chunk(strided, ao=4.0), (Coord(1), -2, 3)) == data  # type: ignore[arg-type]
+    mesh = mesh_chunk(padded)
+    head = (wire.GENERATOR_VERSION, 1, (-2) & 0xFFFFFFFF, 3, 4 << 8 | 8 << 24)
+    buf = wire._scratch(92 + 56 * mesh.quad_count)
+    size = wire._encode_unit(mesh.opaque.quads, mesh.cutout.quads, mesh.translucent.quads, buf, head)
+    assert wire._IN_PLACE and type(data) is bytes and buf[:size].tobytes() == data

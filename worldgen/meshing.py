@@ -513,8 +513,22 @@ def _culled_kernel(vox, classes, lanes, tgroup, lut):  # type: ignore[no-untyped
 def _culled(vox, mode):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
     """``_culled_kernel`` with its tables as module constants (``mode`` 0: ao=4, 1: ao=3).
 
-    Two arguments instead of five: each array argument costs the call ~0.3 us of type checks.
+    Two arguments instead of five: each array argument costs the call ~0.3 us of type checks. A chunk
+    of one non-cutout block (sky, solid rock) shows no face: tested here, as 8-voxel words, because
+    the same test on the numpy side costs ~0.8 us a chunk (the first mismatch usually comes early).
     """
+    words = vox.reshape(-1).view(np.uint64)
+    b0 = vox[0, 0, 0]
+    if _CLASSES[b0] != 2:
+        w = np.uint64(b0) * np.uint64(0x0101010101010101)
+        uniform = True
+        for k in range(words.shape[0]):
+            if words[k] != w:
+                uniform = False
+                break
+        if uniform:
+            none = np.empty(0, np.uint64).view(np.uint8).reshape(0, 8)
+            return none[0:0], none[0:0], none[0:0]
     return _culled_kernel(vox, _CLASSES, _LANES, _TGROUP, _AO_LUT[mode])
 
 
@@ -676,10 +690,18 @@ class ChunkMesh:
         return len(self.opaque) + len(self.cutout) + len(self.translucent)
 
 
-_PROBES = (PADDED_SIZE**3 // 4, PADDED_SIZE**3 // 2, 3 * PADDED_SIZE**3 // 4)  # cheap early outs
-_NO_QUADS = np.zeros((0, 8), np.uint8)
-_NO_QUADS.setflags(write=False)
-_EMPTY_SUB = SubMesh(_NO_QUADS)
+_SHAPE: Final = (PADDED_SIZE,) * 3
+_U8: Final = np.dtype(np.uint8)
+# The frozen dataclasses built through their slots: ~0.6 us less per chunk than the two __init__s.
+_new = object.__new__
+_SET_QUADS = SubMesh.__dict__["quads"].__set__
+_SET_MESH = tuple(ChunkMesh.__dict__[k].__set__ for k in ("opaque", "cutout", "translucent", "ao", "mesher"))
+
+
+def _sub(quads: npt.NDArray[np.uint8]) -> SubMesh:
+    sub = _new(SubMesh)
+    _SET_QUADS(sub, quads)
+    return sub
 
 
 def check_mesh_options(ao: object, mesher: object) -> None:
@@ -712,21 +734,28 @@ def mesh_chunk(padded: npt.NDArray[np.uint8], *, ao: int = 4, mesher: str = "cul
     quad per visible face) or ``"greedy"`` (AO-safe merging). Raises :class:`OptionError` naming
     ``"padded"``, ``"ao"`` or ``"mesher"``.
     """
-    vox = _check_options(padded, ao, mesher)
-    flat = vox.reshape(-1)
-    b0 = flat[0]
-    # Sky and solid rock: a uniform chunk of a non-cutout block shows no face. Checking the last voxel
-    # first makes the test nearly free for every other chunk.
+    # The common call (a C-contiguous uint8 array from the filler, int ao, a known mesher) is checked
+    # in one expression; anything else takes the full checks, which raise or normalise.
     if (
-        b0 == flat[-1]
-        and b0 == flat[_PROBES[0]]
-        and b0 == flat[_PROBES[1]]
-        and b0 == flat[_PROBES[2]]
-        and _CLASSES[b0] != 2
-        and bool((flat == b0).all())
+        type(padded) is np.ndarray
+        and padded.dtype is _U8
+        and padded.shape == _SHAPE
+        and type(ao) is int
+        and (ao == 4 or ao == 3)
+        and (mesher == "culled" or mesher == "greedy")
+        and padded.flags.c_contiguous
     ):
-        return ChunkMesh(_EMPTY_SUB, _EMPTY_SUB, _EMPTY_SUB, int(ao), str(mesher))
+        vox = padded
+    else:
+        vox = _check_options(padded, ao, mesher)
     subs = _culled(vox, 0 if ao == 4 else 1)
     if mesher == "greedy":
         subs = tuple(_greedy_one(s, *_GREEDY_AXES) for s in subs)
-    return ChunkMesh(SubMesh(subs[0]), SubMesh(subs[1]), SubMesh(subs[2]), int(ao), str(mesher))
+    mesh = _new(ChunkMesh)
+    set_o, set_c, set_t, set_ao, set_m = _SET_MESH
+    set_o(mesh, _sub(subs[0]))
+    set_c(mesh, _sub(subs[1]))
+    set_t(mesh, _sub(subs[2]))
+    set_ao(mesh, int(ao))
+    set_m(mesh, str(mesher))
+    return mesh

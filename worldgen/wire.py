@@ -93,18 +93,22 @@ Frames are 4-byte multiples, so payloads in a stream buffer that starts aligned 
 
 from __future__ import annotations
 
+import ctypes
 import struct
+import sys
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Final, NamedTuple
+from typing import Any, Final, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
+from numba.np.numpy_support import carray
 
-from .coords import CHUNK_SIZE, ChunkCoord, check_chunk_coord
+from .coords import CHUNK_SIZE, CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE, ChunkCoord, check_chunk_coord
 from .errors import DecodeError, OptionError
 from .meshing import _FLIP, _K0, _KU, _KV, AO_MODES, MESHERS, PASSES, ChunkMesh
 from .version import GENERATOR_VERSION
@@ -193,10 +197,29 @@ def _plain(quads: U8) -> U8 | None:
     return _NO_QUADS if quads.shape[0] == 0 else None
 
 
-def _coord(coord: object) -> ChunkCoord:
+_XR: Final = CHUNK_X_RANGE
+_YR: Final = CHUNK_Y_RANGE
+_ZR: Final = CHUNK_Z_RANGE
+
+
+def _coord(coord: object) -> tuple[int, int, int]:
+    """``coord`` checked, as (cx, cy, cz): plain ints in range are returned as they are (~1 us less than
+    building a ChunkCoord through the full checks, which anything else takes and which raise)."""
+    if (type(coord) is tuple or type(coord) is ChunkCoord) and len(coord) == 3:
+        cx, cy, cz = coord
+        if (
+            type(cx) is int
+            and type(cy) is int
+            and type(cz) is int
+            and _XR[0] <= cx <= _XR[1]
+            and _YR[0] <= cy <= _YR[1]
+            and _ZR[0] <= cz <= _ZR[1]
+        ):
+            return cx, cy, cz
     if not isinstance(coord, tuple) or len(coord) != 3:
         raise OptionError("coord", f"must be a ChunkCoord or (cx, cy, cz), got {coord!r}")
-    return check_chunk_coord(*coord)
+    cc = check_chunk_coord(*coord)
+    return cc.cx, cc.cy, cc.cz
 
 
 # --------------------------------------------------------------------------------------------- mesh
@@ -391,14 +414,72 @@ def _fill_indices(idx, q, flipped):  # type: ignore[no-untyped-def]  # pragma: n
         idx[i + 3], idx[i + 4], idx[i + 5] = b, b + 2, b + 3
 
 
-def _encode_culled_compact(mesh: ChunkMesh, cc: ChunkCoord) -> bytes | None:
+_U8_PTR: Any = types.CPointer(types.uint8)  # type: ignore[no-untyped-call]
+
+
+@intrinsic
+def _u8_pointer_intrinsic(typingctx, addr):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    """An integer address as a ``uint8*`` (LLVM inttoptr), for :func:`numba.carray`."""
+    if not isinstance(addr, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return _U8_PTR(addr), codegen
+
+
+_u8_pointer: Any = _u8_pointer_intrinsic  # Any: mypy reads an intrinsic's typing signature as its own
+
+
+@njit(cache=True)
+def _encode_unit_into(q0, q1, q2, addr, size, head):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """:func:`_encode_unit` into the ``size`` bytes at ``addr``; -1, having written nothing, unless
+    ``size`` is exactly the payload's."""
+    total = MESH_HEADER_SIZE
+    for nq in (q0.shape[0], q1.shape[0], q2.shape[0]):
+        total += 32 * nq + 6 * nq * (4 if 4 * nq > 0x10000 else 2)
+    if total != size:
+        return -1
+    return _encode_unit(q0, q1, q2, carray(_u8_pointer(addr), size), head)
+
+
+# The compact payload is written straight into a new, uninitialised ``bytes`` of its exact size: the
+# copy out of a scratch buffer cost ~3 us for 2.6k quads (146 KB), and ``bytes(n)`` zero-fills. Safe
+# because nothing else holds the object until it is filled (its hash is computed lazily). CPython
+# only (the data's offset in the object), checked once here; elsewhere the scratch buffer and a copy.
+_new_bytes = ctypes.pythonapi.PyBytes_FromStringAndSize
+_new_bytes.restype = ctypes.py_object
+_new_bytes.argtypes = (ctypes.c_void_p, ctypes.c_ssize_t)
+_BYTES_DATA: Final = bytes.__basicsize__ - 1  # offset of ``ob_sval``
+
+
+def _bytes_in_place() -> bool:
+    if sys.implementation.name != "cpython":
+        return False
+    probe = _new_bytes(None, 8)
+    ctypes.memmove(id(probe) + _BYTES_DATA, b"VXWMtest", 8)
+    return bool(probe == b"VXWMtest")
+
+
+_IN_PLACE: Final = _bytes_in_place()
+
+
+def _encode_culled_compact(mesh: ChunkMesh, cc: tuple[int, int, int]) -> bytes | None:
     """The compact payload of a culled mesh in one kernel call, or None for the general path (quads
     not all 1x1, or arrays that are not the mesher's own writable C-contiguous ones)."""
     q0, q1, q2 = _plain(mesh.opaque.quads), _plain(mesh.cutout.quads), _plain(mesh.translucent.quads)
     if q0 is None or q1 is None or q2 is None:
         return None
-    buf = _scratch(MESH_HEADER_SIZE + 56 * (q0.shape[0] + q1.shape[0] + q2.shape[0]))
-    head = (GENERATOR_VERSION, cc.cx & 0xFFFFFFFF, cc.cy & 0xFFFFFFFF, cc.cz & 0xFFFFFFFF, mesh.ao << 8 | 8 << 24)
+    n0, n1, n2 = q0.shape[0], q1.shape[0], q2.shape[0]
+    head = (GENERATOR_VERSION, cc[0] & 0xFFFFFFFF, cc[1] & 0xFFFFFFFF, cc[2] & 0xFFFFFFFF, mesh.ao << 8 | 8 << 24)
+    if _IN_PLACE:
+        # 32 bytes of vertices and 12 of u16 indices a quad; 24 of u32 indices in a pass of > 16384.
+        size = MESH_HEADER_SIZE + 44 * (n0 + n1 + n2)
+        size += 12 * ((n0 > 0x4000) * n0 + (n1 > 0x4000) * n1 + (n2 > 0x4000) * n2)
+        out: bytes = _new_bytes(None, size)
+        return out if _encode_unit_into(q0, q1, q2, id(out) + _BYTES_DATA, size, head) == size else None
+    buf = _scratch(MESH_HEADER_SIZE + 56 * (n0 + n1 + n2))
     size = _encode_unit(q0, q1, q2, buf, head)
     return None if size < 0 else buf[:size].tobytes()
 
@@ -431,7 +512,7 @@ def encode_mesh(mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, la
     buf = _scratch(cursor)
     _MESH_HEADER.pack_into(
         memoryview(buf),  # type: ignore[arg-type]  # numpy arrays are buffers; the stubs disagree
-        0, MESH_MAGIC, FORMAT_VERSION, MESH_HEADER_SIZE, GENERATOR_VERSION, cc.cx, cc.cy, cc.cz,
+        0, MESH_MAGIC, FORMAT_VERSION, MESH_HEADER_SIZE, GENERATOR_VERSION, *cc,
         lay, mesh.ao, MESHERS.index(mesh.mesher), stride, cursor, *fields,
     )  # fmt: skip
     for p, sub in enumerate(mesh.passes):
@@ -647,7 +728,7 @@ def encode_voxels(blocks: U8, coord: ChunkCoord | tuple[int, int, int], *, paddi
     off_l = off_v + _pad4(r)
     buf = bytearray(off_l + _pad4(2 * r))
     _VOX_HEAD.pack_into(
-        buf, 0, VOXEL_MAGIC, FORMAT_VERSION, VOXEL_HEADER_SIZE, GENERATOR_VERSION, cc.cx, cc.cy, cc.cz,
+        buf, 0, VOXEL_MAGIC, FORMAT_VERSION, VOXEL_HEADER_SIZE, GENERATOR_VERSION, *cc,
         padding, 0, p, r,
     )  # fmt: skip
     buf[VOXEL_HEADER_SIZE : VOXEL_HEADER_SIZE + p] = palette.tobytes()
@@ -742,10 +823,10 @@ def encode_frame(coord: ChunkCoord | tuple[int, int, int], payload: bytes, kind:
     head = bytes(payload[:24])
     if head[:4] != _KIND_MAGIC[fk]:
         raise OptionError("payload", f"is not a {fk.name.lower()} payload (magic {head[:4]!r})")
-    if struct.unpack_from("<iii", head, 12) != tuple(cc):
-        raise OptionError("coord", f"{tuple(cc)} differs from the payload's coordinates")
+    if struct.unpack_from("<iii", head, 12) != cc:
+        raise OptionError("coord", f"{cc} differs from the payload's coordinates")
     n = len(payload)
-    return b"".join((_FRAME_HEAD.pack(FRAME_MAGIC, n, cc.cx, cc.cy, cc.cz, fk, _ZERO3), payload, bytes(_pad4(n) - n)))
+    return b"".join((_FRAME_HEAD.pack(FRAME_MAGIC, n, *cc, fk, _ZERO3), payload, bytes(_pad4(n) - n)))
 
 
 def decode_frame(data: bytes | bytearray | memoryview, offset: int = 0) -> tuple[Frame, int]:

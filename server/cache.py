@@ -37,6 +37,9 @@ class ResponseCache:
         """Bytes currently held (bodies, variants and bookkeeping)."""
         return self._bytes
 
+    def __contains__(self, etag: str) -> bool:
+        return etag in self._entries
+
     def get(self, etag: str) -> Body | None:
         body = self._entries.get(etag)
         if body is not None:

@@ -39,17 +39,24 @@ def uvicorn_config(settings: Settings) -> uvicorn.Config:
     import uvicorn
 
     from .app import create_app
+    from .fastpath import early_shedder
     from .limits import HttpLimits, guarded_httptools
     from .logs import log_config
 
+    app = create_app(settings)
+    # Early 503s bypass the ASGI stack, so also its CORS headers: with CORS on, 503s take the
+    # usual path (cross-origin clients see a readable 503, not a network error).
+    chunks = lambda: getattr(app.state, "chunks", None)  # noqa: E731 (set in the lifespan)
+    shed = None if settings.cors_origins else early_shedder(chunks, app.state.metrics)
     limits = HttpLimits(
         request_read_timeout=settings.request_read_timeout,
         max_header_bytes=settings.max_header_bytes,
         max_headers=settings.max_headers,
         write_stall_timeout=settings.stream_send_timeout,
+        shed=shed,
     )
     return uvicorn.Config(
-        create_app(settings),
+        app,
         host=settings.host,
         port=settings.port,
         loop="uvloop",

@@ -13,11 +13,14 @@ through to the FastAPI routes; a test pins that both give the same headers and b
 from __future__ import annotations
 
 import functools
+import json
+import math
 import re
 from collections.abc import Callable
 from typing import Any
 from urllib.parse import parse_qsl
 
+import httptools
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from worldgen.coords import CHUNK_X_RANGE as _X
@@ -40,7 +43,7 @@ from .metrics import Metrics
 from .routes.chunks import MESH_MEDIA_TYPE, MESH_ROUTE, VOXELS_MEDIA_TYPE, VOXELS_ROUTE
 from .service import ChunkService, MeshOptions, variant_etag
 
-__all__ = ["ChunkFastPath"]
+__all__ = ["ChunkFastPath", "early_shedder"]
 
 _INT = re.compile(r"-?[0-9]{1,7}")
 _MESH_VALUES: dict[str, tuple[str, ...]] = {
@@ -79,6 +82,100 @@ def _query(raw: bytes, allowed: dict[str, tuple[str, ...]]) -> dict[str, str] | 
     return out
 
 
+_Target = tuple[str, int, ChunkCoord, MeshOptions, int, str]
+
+
+def _target(service: ChunkService, path: str, query: bytes) -> _Target | None:
+    """(kind, seed, coord, mesh options, padding, etag) of a well-formed chunk request, else None."""
+    parts = path.split("/")
+    # ["", "v1", "worlds", seed, "chunks", cx, cy, cz, kind]
+    if len(parts) != 9 or parts[4] != "chunks":
+        return None
+    kind = parts[8]
+    if kind not in ("mesh", "voxels"):
+        return None
+    seed = _seed(parts[3])
+    if seed is None or not all(_INT.fullmatch(p) for p in parts[5:8]):
+        return None
+    cx, cy, cz = int(parts[5]), int(parts[6]), int(parts[7])
+    if not (_X[0] <= cx <= _X[1] and _Y[0] <= cy <= _Y[1] and _Z[0] <= cz <= _Z[1]):
+        return None  # the routes answer 422 naming the coordinate
+    coord = ChunkCoord(cx, cy, cz)
+    padding = 1
+    opts = MeshOptions()
+    if kind == "mesh":
+        q = _query(query, _MESH_VALUES)
+        if q is None:
+            return None
+        opts = MeshOptions(
+            layout="standard" if q.get("layout") == "standard" else "compact",
+            ao=3 if q.get("ao") == "3" else 4,
+            mesher="greedy" if q.get("mesher") == "greedy" else "culled",
+        )
+        etag = service.mesh_etag(seed, coord, opts)
+    else:
+        q = _query(query, _VOXEL_VALUES)
+        if q is None:
+            return None
+        padding = 0 if q.get("padding") == "0" else 1
+        etag = service.voxels_etag(seed, coord, padding)
+    return kind, seed, coord, opts, padding, etag
+
+
+ADMITTED_KEY = "worldgen.admitted"
+"""Scope key the protocol sets to the shedder's mark of a request it let through (it counts it
+until the request reaches the fast path, see ChunkService.let_through)."""
+
+
+def early_shedder(
+    service: Callable[[], ChunkService | None], metrics: Metrics
+) -> Callable[[bytes, bytes], bytes | int | None]:
+    """A hook for the HTTP protocol (:class:`server.limits.HttpLimits`): the whole 503 response for a
+    chunk request the full queue would refuse; for one let through, its mark for the scope; or
+    ``None`` (not a chunk request: handled as usual, not counted).
+
+    Under overload most requests are refused; through the ASGI stack each refusal cost ~100 us of
+    the event loop (a task, eight middleware layers, a JSON response), so at 4x the sustainable rate
+    the loop spent its core on 503s and fed the pool too late to keep it busy (benchmarks/LOAD.md).
+    Here a refusal is a parse, a cache membership test and one write. The cheap test comes first:
+    while the pool is less than half full a request is only counted, not parsed."""
+    route = {"mesh": MESH_ROUTE, "voxels": VOXELS_ROUTE}
+    found: list[ChunkService] = []  # the service, once the lifespan has made it (app.state is slow)
+
+    def shed(method: bytes, url: bytes) -> bytes | int | None:
+        svc = found[0] if found else service()
+        if svc is not None and not found:
+            found.append(svc)
+        if svc is None or method != b"GET" or not url.startswith(b"/v1/worlds/"):
+            return None
+        if 2 * svc.pressure() < svc.capacity:
+            return svc.let_through(None)
+        parsed = httptools.parse_url(url)
+        raw_path = parsed.path
+        # Percent-escapes are decoded by the usual path; None there would not be counted, so mark it.
+        target = None if b"%" in raw_path else _target(svc, raw_path.decode("ascii"), parsed.query or b"")
+        if target is None:
+            return svc.let_through(None)
+        refusal = svc.refusal(target[5])
+        if refusal is None:
+            return svc.let_through(target[5])
+        metrics.overloaded.inc()
+        metrics.shed_early(route[target[0]])
+        return _response_503(refusal)
+
+    return shed
+
+
+def _response_503(exc: Overloaded) -> bytes:
+    """The bytes of :func:`server.errors.unavailable_response` for ``exc`` (a test pins them equal)."""
+    body = json.dumps({"detail": exc.message, "field": None}, separators=(",", ":")).encode()
+    retry = max(1, math.ceil(exc.retry_after))
+    return (
+        b"HTTP/1.1 503 Service Unavailable\r\ncontent-length: %d\r\ncontent-type: application/json\r\n"
+        b"retry-after: %d\r\n\r\n%s" % (len(body), retry, body)
+    )
+
+
 class ChunkFastPath:
     def __init__(self, app: ASGIApp, service: Callable[[], ChunkService | None], metrics: Metrics) -> None:
         self.app = app
@@ -89,43 +186,18 @@ class ChunkFastPath:
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] == "http" and scope["method"] == "GET" and scope["path"].startswith("/v1/worlds/"):
             service = self._service()
+            mark = scope.get(ADMITTED_KEY)
+            if service is not None and mark:
+                service.arrived(mark)
             if service is not None and await self._serve(service, scope, receive, send):
                 return
         await self.app(scope, receive, send)
 
     async def _serve(self, service: ChunkService, scope: Scope, receive: Receive, send: Send) -> bool:
-        parts = scope["path"].split("/")
-        # ["", "v1", "worlds", seed, "chunks", cx, cy, cz, kind]
-        if len(parts) != 9 or parts[4] != "chunks":
+        target = _target(service, scope["path"], scope["query_string"])
+        if target is None:
             return False
-        kind = parts[8]
-        if kind not in ("mesh", "voxels"):
-            return False
-        seed = _seed(parts[3])
-        if seed is None or not all(_INT.fullmatch(p) for p in parts[5:8]):
-            return False
-        cx, cy, cz = int(parts[5]), int(parts[6]), int(parts[7])
-        if not (_X[0] <= cx <= _X[1] and _Y[0] <= cy <= _Y[1] and _Z[0] <= cz <= _Z[1]):
-            return False  # the routes answer 422 naming the coordinate
-        coord = ChunkCoord(cx, cy, cz)
-        padding = 1
-        opts = MeshOptions()
-        if kind == "mesh":
-            q = _query(scope["query_string"], _MESH_VALUES)
-            if q is None:
-                return False
-            opts = MeshOptions(
-                layout="standard" if q.get("layout") == "standard" else "compact",
-                ao=3 if q.get("ao") == "3" else 4,
-                mesher="greedy" if q.get("mesher") == "greedy" else "culled",
-            )
-            etag = service.mesh_etag(seed, coord, opts)
-        else:
-            q = _query(scope["query_string"], _VOXEL_VALUES)
-            if q is None:
-                return False
-            padding = 0 if q.get("padding") == "0" else 1
-            etag = service.voxels_etag(seed, coord, padding)
+        kind, seed, coord, opts, padding, etag = target
         media_type, route = _MEDIA[kind]
         accept = if_none_match = None
         for name, value in scope["headers"]:

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,6 +49,10 @@ class HttpLimits:
     max_header_bytes: int = 32 * 1024
     max_headers: int = 100
     write_stall_timeout: float = 30.0
+    shed: Callable[[bytes, bytes], bytes | int | None] | None = None
+    """Called with (method, request target) once a head is complete: a whole response to answer
+    with at once (the early 503 of :func:`server.fastpath.early_shedder`); an int to let the request
+    through with ``scope["worldgen.admitted"]`` set to it; or None."""
 
 
 _REASONS = {408: b"Request Timeout", 431: b"Request Header Fields Too Large"}
@@ -92,6 +97,7 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         self._head_raw = 0  # raw bytes received while in a request head (httptools buffers them)
         self._in_head = True
         self._refused = False
+        self._shed = False  # the current request was answered by limits.shed
         sweeper = getattr(self.server_state, "_worldgen_sweeper", None)
         if sweeper is None or sweeper.loop is not self.loop:
             sweeper = _Sweeper(self.loop, self.connections, self.limits.request_read_timeout)
@@ -198,19 +204,43 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         ):
             self._too_large()
             return
+        shed = limits.shed
+        # Only between requests (no response in progress, nothing pipelined behind one), so the
+        # answer cannot overtake an earlier response on this connection.
+        if (
+            shed is not None
+            and not self.pipeline
+            and (self.cycle is None or self.cycle.response_complete)
+            and not self.parser.should_upgrade()  # a WebSocket never reaches the fast path's count
+        ):
+            response = shed(self.parser.get_method(), self.url)
+            if isinstance(response, int):
+                super().on_headers_complete()
+                self.scope["worldgen.admitted"] = response  # type: ignore[typeddict-unknown-key]  # task not run yet
+                return
+            if response is not None:
+                self._shed = True
+                self.transport.write(response)
+                if self.parser.should_keep_alive() and self.parser.get_http_version() == "1.1":
+                    self.on_response_complete()  # as after any response: keep-alive timer, reads
+                else:
+                    self.transport.close()
+                return
         super().on_headers_complete()
 
     # After a refusal the rest of the bytes already handed to the parser are parsed, but no request
     # is started from them.
     def on_body(self, body: bytes) -> None:
-        if not self._refused:
+        if not (self._refused or self._shed):
             super().on_body(body)
 
     def on_message_complete(self) -> None:
         self._read_since = None
         self._in_head = True
         self._head_raw = 0
-        if not self._refused:
+        if self._shed:  # answered already; no request cycle was started for it
+            self._shed = False
+        elif not self._refused:
             super().on_message_complete()
 
 

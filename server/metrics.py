@@ -58,6 +58,20 @@ class Metrics:
         self.overloaded = Counter(
             "worldgen_overloaded", "Requests refused with 503 because the queue was full", registry=r
         )
+        self.shed_early_total = Counter(
+            "worldgen_http_shed_early",
+            "Chunk requests refused with 503 by the HTTP protocol itself, before the ASGI app "
+            "(not in the request latency histogram; also counted in worldgen_overloaded)",
+            ["route"],
+            registry=r,
+        )
+        self._shed_children: dict[str, Any] = {}
+
+    def shed_early(self, route: str) -> None:
+        child = self._shed_children.get(route)
+        if child is None:
+            child = self._shed_children[route] = self.shed_early_total.labels(route)
+        child.inc()
 
     def bind(
         self,

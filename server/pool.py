@@ -248,6 +248,14 @@ class WorkerPool:
         backlog = len(self._pending) / self.workers + 1
         return min(30.0, max(1.0, backlog * self._avg_seconds))
 
+    def has_job(self, key: Hashable) -> bool:
+        """True while a job for ``key`` is queued or running (a request for it would join it)."""
+        return key in self._jobs
+
+    def overloaded(self) -> Overloaded:
+        """The error :meth:`run` raises when the queue is full."""
+        return Overloaded(f"the build queue is full ({self.queue_limit} jobs waiting); retry later", self.retry_after())
+
     # -- jobs ---------------------------------------------------------------------------------
     async def run(self, key: Hashable, fn: Callable[..., Any], *args: Any) -> Any:
         """Run ``fn(*args)`` in a worker; identical ``key`` in flight share one job."""
@@ -258,10 +266,7 @@ class WorkerPool:
             # Bounded by total capacity, so the queue stays bounded while workers warm up or are
             # being replaced too (then fewer slots are running and more jobs wait).
             if self.running() + len(self._pending) >= self.capacity:
-                raise Overloaded(
-                    f"the build queue is full ({self.queue_limit} jobs waiting); retry later",
-                    self.retry_after(),
-                )
+                raise self.overloaded()
             loop = asyncio.get_running_loop()
             job = _Job(key, fn, args, loop.create_future())
             job.future.add_done_callback(_retrieve)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import asyncio
 import gzip
 import hashlib
+import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -108,6 +109,9 @@ class ChunkService:
         self._zstd_level = zstd_level
         self._versions = _versions()
         self._children: dict[tuple[int, str], Any] = {}
+        self._arriving = 0
+        self._admitted = 0
+        self._arriving_at = 0.0
 
     # -- identity -----------------------------------------------------------------------------
     def _etag(self, *key: object) -> str:
@@ -148,6 +152,45 @@ class ChunkService:
         """A PNG preview map."""
         etag = self.map_etag(seed, x0, z0, width, height, scale)
         return await self._get("map", etag, worker.build_map, seed, x0, z0, width, height, scale)
+
+    # -- early shedding (server.fastpath.early_shedder) -----------------------------------------
+    # The HTTP protocol decides as each request head arrives, but the requests it lets through
+    # reach the service only when their tasks run, after the rest of the loop iteration: in a
+    # burst of thousands it would let them all through (and the app would refuse most of them, at
+    # full cost). So the chunk requests let through are counted until they arrive (``arriving``),
+    # and among them the misses that will queue a job (``admitted``). Counts not refreshed for half
+    # a second are dropped (requests that never arrived, e.g. their clients left).
+    def pressure(self) -> int:
+        """Jobs running and queued, plus chunk requests on their way: worth a closer look when high."""
+        # time.monotonic, not the loop's clock: asyncio.get_running_loop() costs a getpid() syscall.
+        if self._arriving and time.monotonic() - self._arriving_at > 0.5:
+            self._arriving = self._admitted = 0
+        return self._pool.running() + self._pool.queue_depth() + self._arriving
+
+    def refusal(self, etag: str) -> Overloaded | None:
+        """The :class:`Overloaded` a request for ``etag`` should get now, or ``None`` (cached, being
+        built, room in the queue, or a shared cache that may hold it). No side effect."""
+        if self._shared is not None or etag in self._cache or self._pool.has_job(etag):
+            return None
+        load = self._pool.running() + self._pool.queue_depth() + self._admitted
+        return self._pool.overloaded() if load >= self._pool.capacity else None
+
+    def let_through(self, etag: str | None) -> int:
+        """Count a chunk request the protocol lets through; returns its mark for the scope: 2 for a
+        miss that will queue a job (``etag`` known, not cached, not in flight), else 1."""
+        self._arriving += 1
+        self._arriving_at = time.monotonic()
+        if etag is None or self._shared is not None or etag in self._cache or self._pool.has_job(etag):
+            return 1
+        self._admitted += 1
+        return 2
+
+    def arrived(self, mark: int) -> None:
+        """A request counted by :meth:`let_through` (with its ``mark``) has reached the fast path."""
+        if self._arriving:
+            self._arriving -= 1
+        if mark == 2 and self._admitted:
+            self._admitted -= 1
 
     async def _get(self, kind: str, etag: str, fn: Any, *args: Any) -> Body:
         body = self._cache.get(etag)

@@ -3,12 +3,22 @@
 from __future__ import annotations
 
 import asyncio
+import json
+import socket
 import time
 from collections.abc import Iterator
 
 import httpx
 import pytest
+from _stream_helpers import metric
 from server_fixtures import RunningServer, start_server
+
+from worldgen import World
+from worldgen.coords import ChunkCoord
+
+
+def library_mesh(seed: str, coord: ChunkCoord) -> bytes:
+    return World(seed).chunk_mesh(*coord)
 
 BUILD_DELAY = 0.8
 Tiny = tuple[RunningServer, list[tuple[float, int, dict[str, object]]]]
@@ -76,3 +86,100 @@ def test_full_queue_answers_503_with_retry_after_at_once(tiny: Tiny) -> None:
     assert dt < BUILD_DELAY / 2, "the refusal must come at once, not after queueing"
     metrics = httpx.get(running.url + "/metrics").text
     assert "worldgen_overloaded_total 1.0" in metrics
+
+
+MESH_ROUTE_LABEL = 'route="/v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}/mesh"'
+
+
+def _raw(sock: socket.socket, data: bytes, n: int) -> list[tuple[int, dict[str, str], bytes]]:
+    """Send ``data`` on a keep-alive socket; read ``n`` responses (Content-Length framed)."""
+    sock.sendall(data)
+    buf, out = b"", []
+    while len(out) < n:
+        while b"\r\n\r\n" not in buf:
+            buf += sock.recv(65536)
+        head, buf = buf.split(b"\r\n\r\n", 1)
+        lines = head.decode("latin-1").split("\r\n")
+        headers = {k.lower(): v.strip() for k, v in (line.split(":", 1) for line in lines[1:])}
+        size = int(headers["content-length"])
+        while len(buf) < size:
+            buf += sock.recv(65536)
+        out.append((int(lines[0].split()[1]), headers, buf[:size]))
+        buf = buf[size:]
+    return out
+
+
+def _get(path: str) -> bytes:
+    return f"GET {path} HTTP/1.1\r\nhost: t\r\naccept-encoding: identity\r\n\r\n".encode()
+
+
+def test_full_queue_sheds_in_the_protocol_keeps_the_connection_and_serves_hits(tiny: Tiny) -> None:
+    """With the queue full, a new miss is refused by the HTTP protocol itself (no ASGI request), as
+    the usual 503 would be; the connection stays usable, pipelined requests keep their order, and
+    cached chunks and requests joining a build in flight are still served."""
+    running, _ = tiny
+    url = running.url
+    cached = "/v1/worlds/shed/chunks/9/0/9/mesh"
+    assert httpx.get(url + cached, timeout=30).status_code == 200
+
+    async def fill() -> list[int]:
+        async with httpx.AsyncClient(timeout=30.0) as c:
+            paths = [f"/v1/worlds/shed/chunks/{i}/0/0/mesh" for i in range(3)]  # running, prefetched, queued
+            tasks = [asyncio.ensure_future(c.get(url + p)) for p in paths]
+            await asyncio.sleep(0.3)
+            port = int(url.rsplit(":", 1)[1])
+            with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+                before = metric(url, "worldgen_http_shed_early_total", MESH_ROUTE_LABEL)
+                (status, headers, body), = _raw(s, _get("/v1/worlds/shed/chunks/5/0/0/mesh"), 1)
+                assert status == 503 and int(headers["retry-after"]) >= 1, (status, headers)
+                assert headers["content-type"] == "application/json"
+                assert json.loads(body)["field"] is None and "queue" in json.loads(body)["detail"]
+                after = metric(url, "worldgen_http_shed_early_total", MESH_ROUTE_LABEL)
+                assert after == before + 1, "refused by the protocol, not by the app"
+                # Same connection: a hit, then pipelined (a refused miss, a hit, /healthz) in order.
+                ((status, _, hit),) = _raw(s, _get(cached), 1)
+                assert status == 200 and hit == library_mesh("shed", ChunkCoord(9, 0, 9))
+                got = _raw(s, _get("/v1/worlds/shed/chunks/6/0/0/mesh") + _get(cached) + _get("/healthz"), 3)
+                assert [g[0] for g in got] == [503, 200, 200] and got[1][2] == hit
+            return [r.status_code for r in await asyncio.gather(*tasks)]
+
+    assert asyncio.run(fill()) == [200, 200, 200]
+
+
+def test_early_503_bytes_match_the_app_503() -> None:
+    """The protocol's 503 carries what :func:`server.errors.unavailable_response` sends."""
+    from server.errors import Overloaded, unavailable_response
+    from server.fastpath import _response_503
+
+    exc = Overloaded("the build queue is full (1 jobs waiting); retry later", 2.2)
+    head, body = _response_503(exc).split(b"\r\n\r\n", 1)
+    lines = head.decode().split("\r\n")
+    assert lines[0] == "HTTP/1.1 503 Service Unavailable"
+    early = {k: v.strip() for k, v in (line.split(":", 1) for line in lines[1:])}
+    app = unavailable_response(exc)
+    assert app.status_code == 503 and body == app.body
+    assert early == {k.decode(): v.decode() for k, v in app.raw_headers}
+
+
+def test_a_burst_is_shed_by_the_protocol_not_let_through_to_the_app(tiny: Tiny) -> None:
+    """Requests whose heads arrive in one loop iteration are decided before any of their tasks run:
+    the misses let through are counted until they reach the service, so a burst larger than the
+    queue is refused early (without the count every one would pass the check and the app would
+    refuse them at full cost)."""
+    running, _ = tiny
+    port = int(running.url.rsplit(":", 1)[1])
+    n = 24  # capacity is 3 (1 worker x 2 slots + a queue of 1)
+    socks = [socket.create_connection(("127.0.0.1", port), timeout=30) for _ in range(n)]
+    try:
+        early0 = metric(running.url, "worldgen_http_shed_early_total", MESH_ROUTE_LABEL)
+        refused0 = metric(running.url, "worldgen_overloaded_total")
+        for i, s in enumerate(socks):
+            s.sendall(_get(f"/v1/worlds/burst/chunks/{i}/0/0/mesh"))
+        statuses = sorted(_raw(s, b"", 1)[0][0] for s in socks)
+    finally:
+        for s in socks:
+            s.close()
+    early = metric(running.url, "worldgen_http_shed_early_total", MESH_ROUTE_LABEL) - early0
+    refused = metric(running.url, "worldgen_overloaded_total") - refused0
+    assert statuses.count(200) <= 3 + 1 and statuses.count(503) == refused >= n - 4, statuses
+    assert early >= refused - 1, f"{early} of {refused} refusals were early"

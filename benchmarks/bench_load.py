@@ -294,7 +294,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     players = [r["players"] for r in rows]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 5.4))
     for key, label, style in (
         ("ttc_p50_ms", "every chunk p50", "C0--"),
         ("ttc_p95_ms", "every chunk p95", "C0-."),
@@ -311,7 +311,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     ax1.set_xlabel("simulated players")
     ax1.set_ylabel("time to chunk (ms, log)")
     ax1.set_title("latency")
-    ax1.legend(fontsize=8)
+    ax1.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     ax2.plot(players, [r["chunks_per_s"] for r in rows], "C2-", marker="o", label="chunks/s served")
     ax2.plot(players, [r["requests_per_s"] for r in rows], "C3-", marker="s", label="HTTP requests/s")
     ax2.set_xlabel("simulated players")

@@ -20,7 +20,7 @@ from loadtest.harness import distinct_paths, metric, start_server  # noqa: E402
 
 pytestmark = pytest.mark.skipif(
     not (shutil.which("cc") or shutil.which("gcc")),
-    reason="no C compiler (cc/gcc): overget cannot be built (scripts/install-system-deps does not install one)",
+    reason="no C compiler (cc/gcc): overget cannot be built (scripts/install-system-deps installs gcc)",
 )
 
 

@@ -13,11 +13,9 @@ through to the FastAPI routes; a test pins that both give the same headers and b
 from __future__ import annotations
 
 import functools
-import json
 import math
 import re
 from collections.abc import Callable
-from typing import Any
 from urllib.parse import parse_qsl
 
 import httptools
@@ -39,6 +37,7 @@ from .errors import (
     worldgen_error_response,
 )
 from .http import IMMUTABLE, etag_matches, negotiate_encoding
+from .limits import ADMITTED_KEY
 from .metrics import Metrics
 from .routes.chunks import MESH_MEDIA_TYPE, MESH_ROUTE, VOXELS_MEDIA_TYPE, VOXELS_ROUTE
 from .service import ChunkService, MeshOptions, variant_etag
@@ -122,11 +121,6 @@ def _target(service: ChunkService, path: str, query: bytes) -> _Target | None:
     return kind, seed, coord, opts, padding, etag
 
 
-ADMITTED_KEY = "worldgen.admitted"
-"""Scope key the protocol sets to the shedder's mark of a request it let through (it counts it
-until the request reaches the fast path, see ChunkService.let_through)."""
-
-
 def early_shedder(
     service: Callable[[], ChunkService | None], metrics: Metrics
 ) -> Callable[[bytes, bytes], bytes | int | None]:
@@ -139,7 +133,6 @@ def early_shedder(
     the loop spent its core on 503s and fed the pool too late to keep it busy (benchmarks/LOAD.md).
     Here a refusal is a parse, a cache membership test and one write. The cheap test comes first:
     while the pool is less than half full a request is only counted, not parsed."""
-    route = {"mesh": MESH_ROUTE, "voxels": VOXELS_ROUTE}
     found: list[ChunkService] = []  # the service, once the lifespan has made it (app.state is slow)
 
     def shed(method: bytes, url: bytes) -> bytes | int | None:
@@ -160,20 +153,19 @@ def early_shedder(
         if refusal is None:
             return svc.let_through(target[5])
         metrics.overloaded.inc()
-        metrics.shed_early(route[target[0]])
-        return _response_503(refusal)
+        metrics.child(metrics.shed_early_total, _MEDIA[target[0]][1]).inc()
+        return _response_503(refusal.message, max(1, math.ceil(refusal.retry_after)))
 
     return shed
 
 
-def _response_503(exc: Overloaded) -> bytes:
-    """The bytes of :func:`server.errors.unavailable_response` for ``exc`` (a test pins them equal)."""
-    body = json.dumps({"detail": exc.message, "field": None}, separators=(",", ":")).encode()
-    retry = max(1, math.ceil(exc.retry_after))
-    return (
-        b"HTTP/1.1 503 Service Unavailable\r\ncontent-length: %d\r\ncontent-type: application/json\r\n"
-        b"retry-after: %d\r\n\r\n%s" % (len(body), retry, body)
-    )
+@functools.lru_cache(maxsize=64)
+def _response_503(message: str, retry_after: int) -> bytes:
+    """:func:`server.errors.unavailable_response` as the bytes of a whole HTTP/1.1 response (the
+    messages and whole-second Retry-After values are few, so each is built once)."""
+    app = unavailable_response(Overloaded(message, retry_after))
+    head = b"".join(b"%s: %s\r\n" % (name, value) for name, value in app.raw_headers)
+    return b"HTTP/1.1 503 Service Unavailable\r\n" + head + b"\r\n" + app.body
 
 
 class ChunkFastPath:
@@ -181,7 +173,6 @@ class ChunkFastPath:
         self.app = app
         self._service = service
         self._metrics = metrics
-        self._bytes_served: dict[str, Any] = {}  # labels() children, memoised (a few us per call)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] == "http" and scope["method"] == "GET" and scope["path"].startswith("/v1/worlds/"):
@@ -234,10 +225,7 @@ class ChunkFastPath:
             return True
         data = await service.encoded(body, encoding)
         self._metrics.fast_responses.inc()
-        served = self._bytes_served.get(encoding)
-        if served is None:
-            served = self._bytes_served[encoding] = self._metrics.bytes_served.labels(encoding)
-        served.inc(len(data))
+        self._metrics.child(self._metrics.bytes_served, encoding).inc(len(data))
         headers.append((b"content-length", b"%d" % len(data)))
         headers.append((b"content-type", media_type))
         await send({"type": "http.response.start", "status": 200, "headers": headers})

@@ -52,8 +52,12 @@ class HttpLimits:
     shed: Callable[[bytes, bytes], bytes | int | None] | None = None
     """Called with (method, request target) once a head is complete: a whole response to answer
     with at once (the early 503 of :func:`server.fastpath.early_shedder`); an int to let the request
-    through with ``scope["worldgen.admitted"]`` set to it; or None."""
+    through with ``scope[ADMITTED_KEY]`` set to it; or None."""
 
+
+ADMITTED_KEY = "worldgen.admitted"
+"""Scope key set to the shed hook's mark of a request it let through (the fast path reads it back:
+ChunkService.let_through / arrived)."""
 
 _REASONS = {408: b"Request Timeout", 431: b"Request Header Fields Too Large"}
 
@@ -216,7 +220,7 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             response = shed(self.parser.get_method(), self.url)
             if isinstance(response, int):
                 super().on_headers_complete()
-                self.scope["worldgen.admitted"] = response  # type: ignore[typeddict-unknown-key]  # task not run yet
+                self.scope[ADMITTED_KEY] = response  # type: ignore[literal-required]  # its task has not run yet
                 return
             if response is not None:
                 self._shed = True

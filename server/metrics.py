@@ -65,13 +65,16 @@ class Metrics:
             ["route"],
             registry=r,
         )
-        self._shed_children: dict[str, Any] = {}
+        self._children: dict[tuple[int, tuple[str, ...]], Any] = {}
 
-    def shed_early(self, route: str) -> None:
-        child = self._shed_children.get(route)
+    def child(self, metric: Any, *labels: str) -> Any:
+        """``metric.labels(*labels)``, memoised: labels() costs a few us, and the hot paths (cache
+        hits, the fast path, early 503s) would pay it per request; the label sets are few."""
+        key = (id(metric), labels)
+        child = self._children.get(key)
         if child is None:
-            child = self._shed_children[route] = self.shed_early_total.labels(route)
-        child.inc()
+            child = self._children[key] = metric.labels(*labels)
+        return child
 
     def bind(
         self,

@@ -108,7 +108,6 @@ class ChunkService:
         self._gzip_level = gzip_level
         self._zstd_level = zstd_level
         self._versions = _versions()
-        self._children: dict[tuple[int, str], Any] = {}
         self._arriving = 0
         self._admitted = 0
         self._arriving_at = 0.0
@@ -158,8 +157,9 @@ class ChunkService:
     # reach the service only when their tasks run, after the rest of the loop iteration: in a
     # burst of thousands it would let them all through (and the app would refuse most of them, at
     # full cost). So the chunk requests let through are counted until they arrive (``arriving``),
-    # and among them the misses that will queue a job (``admitted``). Counts not refreshed for half
-    # a second are dropped (requests that never arrived, e.g. their clients left).
+    # and among them those that may queue a job (``admitted``: misses, and any not looked at).
+    # Counts not refreshed for half a second are dropped (requests that never arrived, e.g. their
+    # clients left).
     def pressure(self) -> int:
         """Jobs running and queued, plus chunk requests on their way: worth a closer look when high."""
         # time.monotonic, not the loop's clock: asyncio.get_running_loop() costs a getpid() syscall.
@@ -170,20 +170,27 @@ class ChunkService:
     def refusal(self, etag: str) -> Overloaded | None:
         """The :class:`Overloaded` a request for ``etag`` should get now, or ``None`` (cached, being
         built, room in the queue, or a shared cache that may hold it). No side effect."""
-        if self._shared is not None or etag in self._cache or self._pool.has_job(etag):
+        if not self._would_queue(etag):
             return None
         load = self._pool.running() + self._pool.queue_depth() + self._admitted
         return self._pool.overloaded() if load >= self._pool.capacity else None
 
     def let_through(self, etag: str | None) -> int:
-        """Count a chunk request the protocol lets through; returns its mark for the scope: 2 for a
-        miss that will queue a job (``etag`` known, not cached, not in flight), else 1."""
+        """Count a request the protocol lets through; returns its mark for the scope: 1 if it is
+        known not to queue a job (cached or in flight), else 2 (a miss, or not looked at: ``etag``
+        None, counted as one so that a burst's first requests, let through unparsed while there
+        was room, are not forgotten once the queue fills)."""
         self._arriving += 1
         self._arriving_at = time.monotonic()
-        if etag is None or self._shared is not None or etag in self._cache or self._pool.has_job(etag):
+        if etag is not None and not self._would_queue(etag):
             return 1
         self._admitted += 1
         return 2
+
+    def _would_queue(self, etag: str) -> bool:
+        """A request for ``etag`` would queue a new job (not cached here, none in flight, and no
+        shared cache that might hold it)."""
+        return self._shared is None and etag not in self._cache and not self._pool.has_job(etag)
 
     def arrived(self, mark: int) -> None:
         """A request counted by :meth:`let_through` (with its ``mark``) has reached the fast path."""
@@ -195,9 +202,9 @@ class ChunkService:
     async def _get(self, kind: str, etag: str, fn: Any, *args: Any) -> Body:
         body = self._cache.get(etag)
         if body is not None:
-            self._child(self._metrics.cache_hits, kind).inc()
+            self._metrics.child(self._metrics.cache_hits, kind).inc()
             return body
-        self._child(self._metrics.cache_misses, kind).inc()
+        self._metrics.child(self._metrics.cache_misses, kind).inc()
         if self._shared is not None:  # second level, shared by replicas (None when Redis fails)
             shared = await self._shared.get(etag)
             if shared is not None:
@@ -206,20 +213,12 @@ class ChunkService:
                 return body
         data, timings = await self._pool.run(etag, fn, *args)
         for stage, seconds in timings:
-            self._child(self._metrics.build_seconds, stage).observe(seconds)
+            self._metrics.child(self._metrics.build_seconds, stage).observe(seconds)
         body = Body(data, etag)
         self._cache.put(body)
         if self._shared is not None:
             await self._shared.put(etag, data)
         return body
-
-    def _child(self, metric: Any, label: str) -> Any:
-        """``metric.labels(label)``, memoised (labels() costs a few us per call on the hot path)."""
-        key = (id(metric), label)
-        child = self._children.get(key)
-        if child is None:
-            child = self._children[key] = metric.labels(label)
-        return child
 
     async def encoded(self, body: Body, encoding: Encoding) -> bytes:
         """``body`` in a content coding; each variant is computed once (off the loop) and cached."""

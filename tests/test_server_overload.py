@@ -146,19 +146,35 @@ def test_full_queue_sheds_in_the_protocol_keeps_the_connection_and_serves_hits(t
     assert asyncio.run(fill()) == [200, 200, 200]
 
 
-def test_early_503_bytes_match_the_app_503() -> None:
-    """The protocol's 503 carries what :func:`server.errors.unavailable_response` sends."""
+def test_early_503_bytes_are_the_app_503_as_a_whole_http_response() -> None:
+    """The protocol writes :func:`server.errors.unavailable_response` as raw bytes: a well-framed
+    HTTP/1.1 503 (length matches the body) with its Retry-After and JSON body."""
+    import httptools
+
     from server.errors import Overloaded, unavailable_response
     from server.fastpath import _response_503
 
-    exc = Overloaded("the build queue is full (1 jobs waiting); retry later", 2.2)
-    head, body = _response_503(exc).split(b"\r\n\r\n", 1)
-    lines = head.decode().split("\r\n")
-    assert lines[0] == "HTTP/1.1 503 Service Unavailable"
-    early = {k: v.strip() for k, v in (line.split(":", 1) for line in lines[1:])}
-    app = unavailable_response(exc)
-    assert app.status_code == 503 and body == app.body
-    assert early == {k.decode(): v.decode() for k, v in app.raw_headers}
+    message = "the build queue is full (1 jobs waiting); retry later"
+    raw = _response_503(message, 3)
+    got: dict[str, object] = {"headers": {}, "body": b""}
+
+    class Sink:
+        def on_header(self, name: bytes, value: bytes) -> None:
+            got["headers"][name.decode().lower()] = value.decode()  # type: ignore[index]
+
+        def on_body(self, body: bytes) -> None:
+            got["body"] += body  # type: ignore[operator]
+
+        def on_message_complete(self) -> None:
+            got["complete"] = True
+
+    parser = httptools.HttpResponseParser(Sink())
+    parser.feed_data(raw)
+    assert got.get("complete") and parser.get_status_code() == 503
+    assert got["headers"] == {"content-length": str(len(got["body"])), "content-type": "application/json",  # type: ignore[arg-type]
+                              "retry-after": "3"}  # fmt: skip
+    assert json.loads(got["body"]) == {"detail": message, "field": None}  # type: ignore[arg-type]
+    assert got["body"] == unavailable_response(Overloaded(message, 2.2)).body
 
 
 def test_a_burst_is_shed_by_the_protocol_not_let_through_to_the_app(tiny: Tiny) -> None:

@@ -51,6 +51,7 @@ from loadtest.harness import (  # noqa: E402
     ServerProcess,
     closed_loop,
     distinct_paths,
+    drained,
     metric,
     open_loop,
     pct,
@@ -131,27 +132,6 @@ def run_players(
     out["server_hit_ratio"] = hits / (hits + misses) if hits + misses else None
     out.update(players=players, peak_rss_mib=srv.peak_rss / MiB, loadavg_before=load_before, loadavg_after=loadavg())
     return out
-
-
-def drained(srv: ServerProcess, timeout: float = 15.0) -> dict[str, float]:
-    """Wait until nothing is queued, running or open; return the state seen last."""
-    deadline = time.monotonic() + timeout
-    while True:
-        text = srv.metrics()
-        state = {
-            "queue_depth": metric(text, "worldgen_queue_depth"),
-            "jobs_in_flight": metric(text, "worldgen_jobs_in_flight"),
-            "ws_open": metric(text, "worldgen_streams_open", 'protocol="ws"'),
-            "http_streams_open": metric(text, "worldgen_streams_open", 'protocol="http"'),
-            "ws_builds_cancelled": metric(text, "worldgen_stream_builds_cancelled_total", 'protocol="ws"'),
-            "http_builds_cancelled": metric(text, "worldgen_stream_builds_cancelled_total", 'protocol="http"'),
-            "cache_bytes": metric(text, "worldgen_cache_bytes"),
-        }
-        busy = state["queue_depth"] + state["jobs_in_flight"] + state["ws_open"] + state["http_streams_open"]
-        if busy == 0 or time.monotonic() > deadline:
-            state["drained"] = float(busy == 0)
-            return state
-        time.sleep(0.2)
 
 
 def median_of(runs: list[dict[str, Any]]) -> dict[str, Any]:

@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from loadtest.harness import ServerProcess, distinct_paths, metric, pct, start_server  # noqa: E402
+from loadtest.harness import ServerProcess, distinct_paths, drained, pct, start_server  # noqa: E402
 
 MiB = 1024 * 1024
 OVERHEAD_MIB = 64  # loadtest/README.md "Memory"
@@ -415,21 +415,6 @@ def cpu_split(srv: ServerProcess) -> tuple[float, float]:
     return t.user + t.system, workers
 
 
-def drained(srv: ServerProcess, timeout: float = 30.0) -> dict[str, float]:
-    """Wait until the queue and the pool are empty; the state seen last."""
-    deadline = time.monotonic() + timeout
-    while True:
-        text = srv.metrics()
-        state = {
-            "queue_depth": metric(text, "worldgen_queue_depth"),
-            "jobs_in_flight": metric(text, "worldgen_jobs_in_flight"),
-            "cache_bytes": metric(text, "worldgen_cache_bytes"),
-        }
-        if state["queue_depth"] + state["jobs_in_flight"] == 0 or time.monotonic() > deadline:
-            return state
-        time.sleep(0.2)
-
-
 def _ms(v: float | None) -> str:
     return "-" if v is None or v != v else f"{v:.1f} ms"
 
@@ -531,7 +516,7 @@ def main() -> None:
     try:
         # warm-up: a few builds per worker, so idle RSS includes what the first builds map in
         run_overget(overget, srv.port, distinct_paths(200, "warm"), 100, 2.0, 16)
-        drained(srv)
+        drained(srv, timeout=30.0)
         fig["idle_rss_mib"] = srv.rss() / MiB
         print(f"idle RSS {fig['idle_rss_mib']:.0f} MiB; peak ...", flush=True)
         cpu0, t0 = cpu_split(srv), time.monotonic()
@@ -542,7 +527,7 @@ def main() -> None:
             "pool_workers": (cpu1[1] - cpu0[1]) / wall,
         }
         peak = fig["peak"]["chunks_per_s"]
-        drained(srv)
+        drained(srv, timeout=30.0)
         rate = a.factor * peak
         print(f"peak {peak:.0f} chunks/s; offering {rate:.0f} req/s for {a.seconds:g} s ...", flush=True)
         paths = distinct_paths(int(rate * a.seconds) + 10, "over")
@@ -560,7 +545,7 @@ def main() -> None:
             "pool_workers": (cpu1[1] - cpu0[1]) / wall,
             "client": run["client_cpu_s"] / wall,
         }
-        fig["after"] = drained(srv)
+        fig["after"] = drained(srv, timeout=30.0)
     finally:
         srv.stop()
         tools.cleanup()

@@ -38,6 +38,7 @@ __all__ = [
     "ServerProcess",
     "closed_loop",
     "distinct_paths",
+    "drained",
     "health_latencies",
     "metric",
     "open_loop",
@@ -405,3 +406,24 @@ async def open_loop(
     for conn in idle:
         conn.close()
     return res
+
+
+def drained(srv: ServerProcess, timeout: float = 15.0) -> dict[str, float]:
+    """Wait until nothing is queued, running or open; return the state seen last."""
+    deadline = time.monotonic() + timeout
+    while True:
+        text = srv.metrics()
+        state = {
+            "queue_depth": metric(text, "worldgen_queue_depth"),
+            "jobs_in_flight": metric(text, "worldgen_jobs_in_flight"),
+            "ws_open": metric(text, "worldgen_streams_open", 'protocol="ws"'),
+            "http_streams_open": metric(text, "worldgen_streams_open", 'protocol="http"'),
+            "ws_builds_cancelled": metric(text, "worldgen_stream_builds_cancelled_total", 'protocol="ws"'),
+            "http_builds_cancelled": metric(text, "worldgen_stream_builds_cancelled_total", 'protocol="http"'),
+            "cache_bytes": metric(text, "worldgen_cache_bytes"),
+        }
+        busy = state["queue_depth"] + state["jobs_in_flight"] + state["ws_open"] + state["http_streams_open"]
+        if busy == 0 or time.monotonic() > deadline:
+            state["drained"] = float(busy == 0)
+            return state
+        time.sleep(0.2)

@@ -233,11 +233,17 @@ def surface_coords(parity: int, n: int, x0: int = 0, step: int = 2) -> list[tupl
     return out[:n]
 
 
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of one process (its own threads, not its children), from /proc."""
+def cpu_split(pid: int) -> tuple[float, float]:
+    """(user, system) CPU seconds of one process (its own threads, not its children), from /proc."""
     with open(f"/proc/{pid}/stat") as f:
         fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    tick = os.sysconf("SC_CLK_TCK")
+    return int(fields[11]) / tick, int(fields[12]) / tick
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of one process (its own threads, not its children), from /proc."""
+    return sum(cpu_split(pid))
 
 
 def children(pid: int) -> list[int]:
@@ -574,10 +580,12 @@ def main() -> None:
         for i in range(a.rounds):
             seed = f"bench-{run_id}-{i}"
             server_workers = children(proc.pid)
-            cpu0, wcpu0 = cpu_seconds(proc.pid), cpu_of(server_workers)
+            split0, wcpu0 = cpu_split(proc.pid), cpu_of(server_workers)
             h = cold_http_rate(url, seed, coords, a.cold_seconds, a.cold_connections)
             time.sleep(0.3)  # the builds still in flight when the client stopped finish here, not in the raw round
-            server_cpu = cpu_seconds(proc.pid) - cpu0
+            split1 = cpu_split(proc.pid)
+            server_user, server_sys = split1[0] - split0[0], split1[1] - split0[1]
+            server_cpu = server_user + server_sys
             server_worker_cpu = cpu_of(server_workers) - wcpu0
             r = raw.burst(seed, coords[: int(h["chunks"])], max(a.cold_connections, 2 * a.workers))
             rounds.append(
@@ -589,6 +597,7 @@ def main() -> None:
                     "ratio": h["chunks_per_s"] / r["chunks_per_s"],
                     "mean_kib": r["mean_bytes"] / 1024,
                     "server_cpu_us_per_chunk": 1e6 * server_cpu / h["chunks"],
+                    "server_sys_us_per_chunk": 1e6 * server_sys / h["chunks"],
                     "raw_parent_cpu_us_per_chunk": r["parent_cpu_us_per_chunk"],
                     "server_worker_cpu_us_per_chunk": 1e6 * server_worker_cpu / h["chunks"],
                     "raw_worker_cpu_us_per_chunk": r["worker_cpu_us_per_chunk"],
@@ -600,7 +609,8 @@ def main() -> None:
             print(
                 f"round {i + 1}: {x['chunks']} chunks (mean {x['mean_kib']:.0f} KiB): cold HTTP {x['http']:.0f}, "
                 f"raw {x['raw']:.0f} chunks/s ({x['ratio']:.0%}); server main process "
-                f"{x['server_cpu_us_per_chunk']:.0f} us/chunk, client {x['client_cpu_us_per_chunk']:.0f}, raw pool's "
+                f"{x['server_cpu_us_per_chunk']:.0f} us/chunk ({x['server_sys_us_per_chunk']:.0f} in the kernel), "
+                f"client {x['client_cpu_us_per_chunk']:.0f}, raw pool's "
                 f"parent {x['raw_parent_cpu_us_per_chunk']:.0f} us/chunk; workers "
                 f"{x['server_worker_cpu_us_per_chunk']:.0f} (server) and {x['raw_worker_cpu_us_per_chunk']:.0f} (raw) "
                 f"us/chunk; load {x['load_average']}",
@@ -615,6 +625,7 @@ def main() -> None:
             "connections": a.cold_connections,
             "server_cpu_us_per_chunk": statistics.median(x["server_cpu_us_per_chunk"] for x in rounds),
             "client_cpu_us_per_chunk": statistics.median(x["client_cpu_us_per_chunk"] for x in rounds),
+            "server_sys_us_per_chunk": statistics.median(x["server_sys_us_per_chunk"] for x in rounds),
         }
         c = fig["cold_http"]
         ratios = ", ".join(f"{x['ratio']:.0%}" for x in rounds)

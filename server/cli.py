@@ -39,21 +39,23 @@ def uvicorn_config(settings: Settings) -> uvicorn.Config:
     import uvicorn
 
     from .app import create_app
-    from .fastpath import early_shedder
+    from .fastpath import DirectChunks
     from .limits import HttpLimits, guarded_httptools
     from .logs import log_config
 
     app = create_app(settings)
-    # Early 503s bypass the ASGI stack, so also its CORS headers: with CORS on, 503s take the
-    # usual path (cross-origin clients see a readable 503, not a network error).
+    # Direct replies bypass the ASGI stack, so also its CORS headers and the access log: with
+    # either on, chunk requests take the ASGI fast path (cross-origin clients see readable
+    # responses, 503s included; every request is logged).
     chunks = lambda: getattr(app.state, "chunks", None)  # noqa: E731 (set in the lifespan)
-    shed = None if settings.cors_origins else early_shedder(chunks, app.state.metrics)
+    on = settings.direct_replies and not (settings.cors_origins or settings.access_log)
+    direct = DirectChunks(chunks, app.state.metrics) if on else None
     limits = HttpLimits(
         request_read_timeout=settings.request_read_timeout,
         max_header_bytes=settings.max_header_bytes,
         max_headers=settings.max_headers,
         write_stall_timeout=settings.stream_send_timeout,
-        shed=shed,
+        direct=direct,
     )
     return uvicorn.Config(
         app,

@@ -1,13 +1,19 @@
-"""A small ASGI fast path that serves well-formed chunk requests without FastAPI's routing and
-dependency solving (a cached hit costs ~35 us instead of ~220 us in-process; a cold build saves the
-same ~0.2 ms of event-loop time, which on 2 cores is taken from the pool workers).
+"""Fast paths for well-formed chunk requests, in two places:
 
-It answers only when everything is unambiguous: ``GET /v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}/mesh``
+* :class:`DirectChunks`, the hook of the HTTP protocol (server/limits.py): the request is answered
+  from its parsed head, with no ASGI request cycle at all (on by default; off with CORS, the access
+  log or ``WORLDGEN_DIRECT_REPLIES=false``). A cached hit costs the event loop ~50 us in all;
+  through the ASGI stack it was ~90 us (cached hits/s 10.8k -> 18.5k, benchmarks/SERVER.md).
+* :class:`ChunkFastPath`, an ASGI middleware used when direct replies are off (and for requests
+  pipelined behind a reply in progress): no FastAPI routing or dependency solving (a cached hit
+  ~35 us in-process instead of ~220 us).
+
+Both answer only when everything is unambiguous: ``GET /v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}/mesh``
 or ``.../voxels`` with a valid seed, plain integer coordinates inside the world, and only the
-documented query parameters, each given once with an accepted value. It then does what the routes
-do through the same ChunkService (cache, single-flight, pool, compressed variants) and answers 503
-the same way. Anything else (a malformed or unusual request, an unexpected library error) falls
-through to the FastAPI routes; a test pins that both give the same headers and bytes.
+documented query parameters, each given once with an accepted value. They then do what the routes
+do through the same ChunkService (cache, single-flight, pool, compressed variants) and answer 503
+the same way. Anything else (a malformed or unusual request, an unexpected library error) goes to
+the FastAPI routes; tests pin that all three give the same status, headers and bytes.
 """
 
 from __future__ import annotations
@@ -15,10 +21,13 @@ from __future__ import annotations
 import functools
 import math
 import re
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Coroutine
+from typing import Any
 from urllib.parse import parse_qsl
 
 import httptools
+from starlette.responses import Response
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from worldgen.coords import CHUNK_X_RANGE as _X
@@ -40,11 +49,10 @@ from .http import IMMUTABLE, etag_matches, negotiate_encoding
 from .limits import ADMITTED_KEY
 from .metrics import Metrics
 from .routes.chunks import MESH_MEDIA_TYPE, MESH_ROUTE, VOXELS_MEDIA_TYPE, VOXELS_ROUTE
-from .service import ChunkService, MeshOptions, variant_etag
+from .service import Body, ChunkService, Encoding, MeshOptions, variant_etag
 
-__all__ = ["ChunkFastPath", "early_shedder"]
+__all__ = ["ChunkFastPath", "DirectChunks", "Reply"]
 
-_INT = re.compile(r"-?[0-9]{1,7}")
 _MESH_VALUES: dict[str, tuple[str, ...]] = {
     "layout": ("compact", "standard"),
     "ao": ("4", "3"),
@@ -66,106 +74,206 @@ def _seed(text: str) -> int | None:
         return None
 
 
-def _query(raw: bytes, allowed: dict[str, tuple[str, ...]]) -> dict[str, str] | None:
-    if not raw:
-        return {}
-    try:
-        pairs = parse_qsl(raw.decode("latin-1"), keep_blank_values=True, strict_parsing=True)
-    except ValueError:
-        return None
-    out: dict[str, str] = {}
-    for key, value in pairs:
-        if key in out or value not in allowed.get(key, ()):
+@functools.lru_cache(maxsize=256)
+def _query(raw: bytes, kind: str) -> MeshOptions | int | None:
+    """The mesh options (``kind`` "mesh") or padding ("voxels") of a query string with only the
+    documented parameters, each once with an accepted value; else None. Memoised: the accepted
+    query strings are few, and so are the option objects made from them."""
+    allowed = _MESH_VALUES if kind == "mesh" else _VOXEL_VALUES
+    q: dict[str, str] = {}
+    if raw:
+        try:
+            pairs = parse_qsl(raw.decode("latin-1"), keep_blank_values=True, strict_parsing=True)
+        except ValueError:
             return None
-        out[key] = value
-    return out
+        for key, value in pairs:
+            if key in q or value not in allowed.get(key, ()):
+                return None
+            q[key] = value
+    if kind == "voxels":
+        return 0 if q.get("padding") == "0" else 1
+    return MeshOptions(
+        layout="standard" if q.get("layout") == "standard" else "compact",
+        ao=3 if q.get("ao") == "3" else 4,
+        mesher="greedy" if q.get("mesher") == "greedy" else "culled",
+    )
 
 
 _Target = tuple[str, int, ChunkCoord, MeshOptions, int, str]
+_PATH = re.compile(r"/v1/worlds/([^/]+)/chunks/(-?[0-9]{1,7})/(-?[0-9]{1,7})/(-?[0-9]{1,7})/(mesh|voxels)")
+_DEFAULT_OPTIONS = MeshOptions()
 
 
 def _target(service: ChunkService, path: str, query: bytes) -> _Target | None:
     """(kind, seed, coord, mesh options, padding, etag) of a well-formed chunk request, else None."""
-    parts = path.split("/")
-    # ["", "v1", "worlds", seed, "chunks", cx, cy, cz, kind]
-    if len(parts) != 9 or parts[4] != "chunks":
+    m = _PATH.fullmatch(path)
+    if m is None:
         return None
-    kind = parts[8]
-    if kind not in ("mesh", "voxels"):
+    text, x, y, z, kind = m.groups()
+    seed = _seed(text)
+    if seed is None:
         return None
-    seed = _seed(parts[3])
-    if seed is None or not all(_INT.fullmatch(p) for p in parts[5:8]):
-        return None
-    cx, cy, cz = int(parts[5]), int(parts[6]), int(parts[7])
+    cx, cy, cz = int(x), int(y), int(z)
     if not (_X[0] <= cx <= _X[1] and _Y[0] <= cy <= _Y[1] and _Z[0] <= cz <= _Z[1]):
         return None  # the routes answer 422 naming the coordinate
+    options = _query(query, kind)
+    if options is None:
+        return None
     coord = ChunkCoord(cx, cy, cz)
-    padding = 1
-    opts = MeshOptions()
-    if kind == "mesh":
-        q = _query(query, _MESH_VALUES)
-        if q is None:
-            return None
-        opts = MeshOptions(
-            layout="standard" if q.get("layout") == "standard" else "compact",
-            ao=3 if q.get("ao") == "3" else 4,
-            mesher="greedy" if q.get("mesher") == "greedy" else "culled",
-        )
-        etag = service.mesh_etag(seed, coord, opts)
-    else:
-        q = _query(query, _VOXEL_VALUES)
-        if q is None:
-            return None
-        padding = 0 if q.get("padding") == "0" else 1
-        etag = service.voxels_etag(seed, coord, padding)
-    return kind, seed, coord, opts, padding, etag
+    if isinstance(options, int):
+        return kind, seed, coord, _DEFAULT_OPTIONS, options, service.voxels_etag(seed, coord, options)
+    return kind, seed, coord, options, 1, service.mesh_etag(seed, coord, options)
 
 
-def early_shedder(
-    service: Callable[[], ChunkService | None], metrics: Metrics
-) -> Callable[[bytes, bytes], bytes | int | None]:
-    """A hook for the HTTP protocol (:class:`server.limits.HttpLimits`): the whole 503 response for a
-    chunk request the full queue would refuse; for one let through, its mark for the scope; or
-    ``None`` (not a chunk request: handled as usual, not counted).
+Reply = tuple[int, bytes, bytes]
+"""A whole response for the HTTP protocol to write: (status, header lines ``b"name: value\\r\\n"...``,
+body). The protocol adds its status line, its default headers (``date``) and ``connection: close``
+when it closes."""
 
-    Under overload most requests are refused; through the ASGI stack each refusal cost ~100 us of
-    the event loop (a task, eight middleware layers, a JSON response), so at 4x the sustainable rate
-    the loop spent its core on 503s and fed the pool too late to keep it busy (benchmarks/LOAD.md).
-    Here a refusal is a parse, a cache membership test and one write. The cheap test comes first:
-    while the pool is less than half full a request is only counted, not parsed."""
-    found: list[ChunkService] = []  # the service, once the lifespan has made it (app.state is slow)
 
-    def shed(method: bytes, url: bytes) -> bytes | int | None:
-        svc = found[0] if found else service()
-        if svc is not None and not found:
-            found.append(svc)
+def _lines(headers: list[tuple[bytes, bytes]]) -> bytes:
+    return b"".join(b"%s: %s\r\n" % (name, value) for name, value in headers)
+
+
+@functools.lru_cache(maxsize=64)
+def _reply_503(message: str, retry_after: int) -> Reply:
+    """:func:`server.errors.unavailable_response` as a :data:`Reply` (the messages and whole-second
+    Retry-After values are few, so each is built once)."""
+    app = unavailable_response(Overloaded(message, retry_after))
+    return 503, _lines(app.raw_headers), bytes(app.body)
+
+
+def _app_reply(response: Response) -> Reply:
+    return response.status_code, _lines(response.raw_headers), bytes(response.body)
+
+
+class DirectChunks:
+    """The hook of :class:`server.limits.HttpLimits` (``direct``): chunk GETs answered by the HTTP
+    protocol itself, with no ASGI request cycle.
+
+    Called with (method, request target, headers) once a request head is complete, it returns
+
+    * ``None``: not a chunk request, handled as usual and not counted;
+    * an ``int``: a chunk request it leaves to the app (malformed or unusual: the routes answer
+      it); the protocol puts the mark in ``scope[ADMITTED_KEY]`` (see ChunkService.let_through);
+    * a :data:`Reply`: the whole answer now: a cached chunk (200), ``304``, or the early 503 of
+      a miss the full queue would refuse;
+    * a coroutine whose result is the :data:`Reply`: a miss, built in the pool (run as a task).
+
+    Through the ASGI stack every request paid a request cycle, a scope, eight middleware layers
+    and two send events, and on 2 cores the event loop's time is taken from the pool workers
+    (benchmarks/bench_server.py: cached hits 10.8k -> 18.5k req/s; the server's main process per
+    cold chunk 326 -> 265 us). The answers are the routes' (tests compare all three paths); the
+    request latency histogram, cache and byte counters are kept the same way. Under overload most
+    requests are refused, and that answer comes first: a parse, a cache membership test and one
+    write, once the pool is at least half full. Misses handed to a task are counted until the task
+    reaches the service (ChunkService.let_through / arrived), so a burst arriving in one loop
+    iteration is refused here, not let through whole."""
+
+    def __init__(self, service: Callable[[], ChunkService | None], metrics: Metrics) -> None:
+        self._service = service
+        self._found: ChunkService | None = None  # once the lifespan has made it (app.state is slow)
+        self._metrics = metrics
+
+    def __call__(
+        self, method: bytes, url: bytes, headers: list[tuple[bytes, bytes]]
+    ) -> Reply | Coroutine[Any, Any, Reply] | int | None:
+        svc = self._found
+        if svc is None:
+            svc = self._found = self._service()
         if svc is None or method != b"GET" or not url.startswith(b"/v1/worlds/"):
             return None
-        if 2 * svc.pressure() < svc.capacity:
-            return svc.let_through(None)
+        start = time.perf_counter()
         parsed = httptools.parse_url(url)
         raw_path = parsed.path
         # Percent-escapes are decoded by the usual path; None there would not be counted, so mark it.
         target = None if b"%" in raw_path else _target(svc, raw_path.decode("ascii"), parsed.query or b"")
         if target is None:
             return svc.let_through(None)
-        refusal = svc.refusal(target[5])
-        if refusal is None:
-            return svc.let_through(target[5])
-        metrics.overloaded.inc()
-        metrics.child(metrics.shed_early_total, _MEDIA[target[0]][1]).inc()
-        return _response_503(refusal.message, max(1, math.ceil(refusal.retry_after)))
+        kind, etag = target[0], target[5]
+        route = _MEDIA[kind][1]
+        accept = if_none_match = None
+        for name, value in headers:
+            if name == b"accept-encoding":
+                accept = value.decode("latin-1")
+            elif name == b"if-none-match":
+                if_none_match = value.decode("latin-1")
+        # Under overload most requests are refused: that answer comes first and costs least (a
+        # conditional request goes on: it may be a 304, which needs no build).
+        if if_none_match is None and 2 * svc.pressure() >= svc.capacity:
+            refusal = svc.refusal(etag)  # None for a cached chunk or one being built
+            if refusal is not None:
+                self._metrics.overloaded.inc()
+                self._metrics.child(self._metrics.shed_early_total, route).inc()
+                return _reply_503(refusal.message, max(1, math.ceil(refusal.retry_after)))
+        encoding = negotiate_encoding(accept)
+        tag = variant_etag(etag, encoding)
+        if etag_matches(if_none_match, tag):
+            return self._done(route, start, (304, _variant_lines(tag, encoding), b""))
+        body = svc.cached(kind, etag)
+        if body is not None:
+            data = body.data if encoding == "identity" else svc.cache.get_variant(etag, encoding)
+            if data is not None:
+                return self._done(route, start, self._ok(kind, tag, encoding, data))
+            return self._encode(kind, tag, encoding, body, start)
+        return self._build(svc, svc.let_through(etag), target, tag, encoding, start)
 
-    return shed
+    def _ok(self, kind: str, tag: str, encoding: Encoding, data: bytes) -> Reply:
+        m = self._metrics
+        m.fast_responses.inc()
+        m.child(m.bytes_served, encoding).inc(len(data))
+        head = b"%scontent-length: %d\r\ncontent-type: %s\r\n" % (
+            _variant_lines(tag, encoding),
+            len(data),
+            _MEDIA[kind][0],
+        )
+        return 200, head, data
+
+    def _done(self, route: str, start: float, reply: Reply) -> Reply:
+        m = self._metrics
+        m.child(m.request_seconds, "GET", route, _STATUS[reply[0]]).observe(time.perf_counter() - start)
+        return reply
+
+    async def _encode(self, kind: str, tag: str, encoding: Encoding, body: Body, start: float) -> Reply:
+        svc = self._found
+        assert svc is not None
+        data = await svc.encoded(body, encoding)
+        return self._done(_MEDIA[kind][1], start, self._ok(kind, tag, encoding, data))
+
+    async def _build(
+        self, svc: ChunkService, mark: int, target: _Target, tag: str, encoding: Encoding, start: float
+    ) -> Reply:
+        svc.arrived(mark)
+        kind, seed, coord, opts, padding, _ = target
+        route = _MEDIA[kind][1]
+        try:
+            body = await (svc.mesh(seed, coord, opts) if kind == "mesh" else svc.voxels(seed, coord, padding))
+        except ServiceUnavailable as exc:
+            if isinstance(exc, Overloaded):
+                self._metrics.overloaded.inc()
+            return self._done(route, start, _app_reply(unavailable_response(exc)))
+        except WorldgenError as exc:
+            return self._done(route, start, _app_reply(worldgen_error_response(exc)))
+        except BuildFailed as exc:
+            return self._done(route, start, _app_reply(build_failed_response(exc)))
+        data = await svc.encoded(body, encoding)
+        return self._done(route, start, self._ok(kind, tag, encoding, data))
 
 
-@functools.lru_cache(maxsize=64)
-def _response_503(message: str, retry_after: int) -> bytes:
-    """:func:`server.errors.unavailable_response` as the bytes of a whole HTTP/1.1 response (the
-    messages and whole-second Retry-After values are few, so each is built once)."""
-    app = unavailable_response(Overloaded(message, retry_after))
-    head = b"".join(b"%s: %s\r\n" % (name, value) for name, value in app.raw_headers)
-    return b"HTTP/1.1 503 Service Unavailable\r\n" + head + b"\r\n" + app.body
+_STATUS = {status: str(status) for status in (200, 304, 422, 500, 503)}
+
+
+@functools.lru_cache(maxsize=8192)
+def _variant_lines(tag: str, encoding: Encoding) -> bytes:
+    return _lines(_variant_headers(tag, encoding))
+
+
+def _variant_headers(tag: str, encoding: Encoding) -> list[tuple[bytes, bytes]]:
+    """The headers of every answer for a variant (200 and 304), in the routes' order."""
+    headers = [(b"etag", tag.encode()), (b"cache-control", _IMMUTABLE), (b"vary", b"Accept-Encoding")]
+    if encoding != "identity":
+        headers.append((b"content-encoding", _CONTENT_ENCODING[encoding]))
+    return headers
 
 
 class ChunkFastPath:
@@ -198,13 +306,7 @@ class ChunkFastPath:
                 if_none_match = value.decode("latin-1")
         encoding = negotiate_encoding(accept)
         tag = variant_etag(etag, encoding)
-        headers = [
-            (b"etag", tag.encode()),
-            (b"cache-control", _IMMUTABLE),
-            (b"vary", b"Accept-Encoding"),
-        ]
-        if encoding != "identity":
-            headers.append((b"content-encoding", _CONTENT_ENCODING[encoding]))
+        headers = _variant_headers(tag, encoding)
         scope["route_template"] = route
         if etag_matches(if_none_match, tag):
             await send({"type": "http.response.start", "status": 304, "headers": headers})

@@ -28,17 +28,27 @@ headers were both answered 200.
 
 A WebSocket upgrade hands the transport to the WebSocket protocol: every timer of the HTTP phase is
 cancelled then (the WebSocket has its own idle timeout and ``ws_max_size``).
+
+It also carries **direct replies** (``direct``, :class:`server.fastpath.DirectChunks`): once a
+request head is complete, and only between requests (no response in progress, nothing pipelined),
+the hook may answer it without an ASGI request cycle: at once (a cached chunk, a 304, an early
+503), or from a task (a miss being built). While that task runs, a stand-in for uvicorn's request
+cycle keeps requests pipelined behind it waiting, in order; a disconnect cancels the task (its
+build is withdrawn if no one else waits for it); a graceful shutdown lets it finish and closes.
+Replies get uvicorn's default headers (``date``) and are written head and body in one vectored
+write.
 """
 
 from __future__ import annotations
 
 import asyncio
 import json
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
+from uvicorn.protocols.http.httptools_impl import STATUS_LINE, HttpToolsProtocol
 
 __all__ = ["HttpLimits", "guarded_httptools"]
 
@@ -49,17 +59,42 @@ class HttpLimits:
     max_header_bytes: int = 32 * 1024
     max_headers: int = 100
     write_stall_timeout: float = 30.0
-    shed: Callable[[bytes, bytes], bytes | int | None] | None = None
-    """Called with (method, request target) once a head is complete: a whole response to answer
-    with at once (the early 503 of :func:`server.fastpath.early_shedder`); an int to let the request
-    through with ``scope[ADMITTED_KEY]`` set to it; or None."""
+    direct: Callable[[bytes, bytes, list[tuple[bytes, bytes]]], Any] | None = None
+    """Called with (method, request target, headers) once a head is complete, between requests:
+    a reply ``(status, header lines, body)`` to write at once, a coroutine to run for the reply, an
+    int to let the request through to the app with ``scope[ADMITTED_KEY]`` set to it, or None (see
+    :class:`server.fastpath.DirectChunks`)."""
 
 
 ADMITTED_KEY = "worldgen.admitted"
-"""Scope key set to the shed hook's mark of a request it let through (the fast path reads it back:
+"""Scope key set to the direct hook's mark of a request it let through (the fast path reads it back:
 ChunkService.let_through / arrived)."""
 
 _REASONS = {408: b"Request Timeout", 431: b"Request Header Fields Too Large"}
+
+
+class _NoEvent:
+    def set(self) -> None:
+        pass
+
+
+_NO_EVENT = _NoEvent()
+_INTERNAL_ERROR = (500, b"content-type: text/plain; charset=utf-8\r\ncontent-length: 21\r\n", b"Internal Server Error")
+
+
+class _PendingReply:
+    """Stands in for uvicorn's ``RequestResponseCycle`` while a direct reply is being built, as the
+    connection's current cycle: requests pipelined behind it wait for it (uvicorn queues a request
+    while the current cycle is incomplete), and a disconnect or a shutdown is noted on it."""
+
+    response_started = False
+
+    def __init__(self, keep_alive: bool) -> None:
+        self.keep_alive = keep_alive
+        self.response_complete = False
+        self.disconnected = False
+        self.message_event = _NO_EVENT
+        self.task: asyncio.Task[Any] | None = None
 
 
 class _Sweeper:
@@ -101,7 +136,9 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         self._head_raw = 0  # raw bytes received while in a request head (httptools buffers them)
         self._in_head = True
         self._refused = False
-        self._shed = False  # the current request was answered by limits.shed
+        self._direct = False  # the current request is answered by limits.direct (no ASGI cycle)
+        self._pending: _PendingReply | None = None
+        self._default_headers: tuple[object, bytes] = (None, b"")
         sweeper = getattr(self.server_state, "_worldgen_sweeper", None)
         if sweeper is None or sweeper.loop is not self.loop:
             sweeper = _Sweeper(self.loop, self.connections, self.limits.request_read_timeout)
@@ -158,6 +195,9 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
     def connection_lost(self, exc: Exception | None) -> None:
         self._read_since = None
         self._disarm_stall()
+        pending = self._pending
+        if pending is not None and pending.task is not None:
+            pending.task.cancel()  # withdraws its waiter from the build (ChunkService / WorkerPool)
         super().connection_lost(exc)
 
     def data_received(self, data: bytes) -> None:
@@ -208,42 +248,90 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         ):
             self._too_large()
             return
-        shed = limits.shed
+        direct = limits.direct
         # Only between requests (no response in progress, nothing pipelined behind one), so the
         # answer cannot overtake an earlier response on this connection.
         if (
-            shed is not None
+            direct is not None
             and not self.pipeline
             and (self.cycle is None or self.cycle.response_complete)
             and not self.parser.should_upgrade()  # a WebSocket never reaches the fast path's count
         ):
-            response = shed(self.parser.get_method(), self.url)
-            if isinstance(response, int):
+            reply = direct(self.parser.get_method(), self.url, self.headers)
+            if reply is None:
                 super().on_headers_complete()
-                self.scope[ADMITTED_KEY] = response  # type: ignore[literal-required]  # its task has not run yet
-                return
-            if response is not None:
-                self._shed = True
-                self.transport.write(response)
-                if self.parser.should_keep_alive() and self.parser.get_http_version() == "1.1":
-                    self.on_response_complete()  # as after any response: keep-alive timer, reads
+            elif isinstance(reply, int):
+                super().on_headers_complete()
+                self.scope[ADMITTED_KEY] = reply  # type: ignore[literal-required]  # its task has not run yet
+            else:
+                self._direct = True
+                keep_alive = (
+                    self.parser.get_http_version() == "1.1"
+                    and self.parser.should_keep_alive()
+                    and time.monotonic() < self.deadline
+                )
+                if isinstance(reply, tuple):
+                    self._write_reply(reply, keep_alive)
                 else:
-                    self.transport.close()
-                return
+                    self._start_pending(reply, keep_alive)
+            return
         super().on_headers_complete()
+
+    # -- direct replies -------------------------------------------------------------------------
+    def _write_reply(self, reply: tuple[int, bytes, bytes], keep_alive: bool) -> None:
+        """Write a whole response (head and body in one vectored write) and finish the request as
+        uvicorn finishes one (keep-alive timer, pipelined requests, or close)."""
+        status, lines, body = reply
+        defaults = self.server_state.default_headers
+        memo, block = self._default_headers
+        if memo is not defaults:  # uvicorn makes a new list each second (the date header)
+            block = b"".join(b"%s: %s\r\n" % (name, value) for name, value in defaults)
+            self._default_headers = (defaults, block)
+        head = STATUS_LINE[status] + block + lines + (b"\r\n" if keep_alive else b"connection: close\r\n\r\n")
+        if body:
+            self.transport.writelines((head, body))
+        else:
+            self.transport.write(head)
+        if not keep_alive:
+            self.transport.close()
+        self.on_response_complete()  # counts the request; then the keep-alive timer or the next request
+
+    def _start_pending(self, coro: Any, keep_alive: bool) -> None:
+        pending = _PendingReply(keep_alive)
+        self.cycle = pending  # type: ignore[assignment]  # a stand-in: see _PendingReply
+        self._pending = pending
+        task = pending.task = self.loop.create_task(coro)
+        self.tasks.add(task)  # a graceful shutdown waits for it, as for the app's requests
+        task.add_done_callback(self._pending_done)
+
+    def _pending_done(self, task: asyncio.Task[Any]) -> None:
+        self.tasks.discard(task)
+        pending = self._pending
+        if pending is None or pending.task is not task:
+            return
+        self._pending = None
+        pending.response_complete = True
+        if task.cancelled() or pending.disconnected or self.transport.is_closing():
+            return
+        exc = task.exception()
+        if exc is not None:
+            self.logger.error("Exception in a direct chunk reply", exc_info=exc)
+            self._write_reply(_INTERNAL_ERROR, False)
+            return
+        self._write_reply(task.result(), pending.keep_alive)
 
     # After a refusal the rest of the bytes already handed to the parser are parsed, but no request
     # is started from them.
     def on_body(self, body: bytes) -> None:
-        if not (self._refused or self._shed):
+        if not (self._refused or self._direct):
             super().on_body(body)
 
     def on_message_complete(self) -> None:
         self._read_since = None
         self._in_head = True
         self._head_raw = 0
-        if self._shed:  # answered already; no request cycle was started for it
-            self._shed = False
+        if self._direct:  # answered (or being answered) directly: no request cycle was started
+            self._direct = False
         elif not self._refused:
             super().on_message_complete()
 

@@ -45,7 +45,7 @@ class Metrics:
         self.cache_misses = Counter("worldgen_cache_misses", "Response cache misses", ["kind"], registry=r)
         self.fast_responses = Counter(
             "worldgen_fastpath_responses",
-            "Chunk responses (200) served by the ASGI fast path, without FastAPI routing",
+            "Chunk responses (200) served by a fast path (direct replies or the ASGI one), without FastAPI routing",
             registry=r,
         )
         self.cache_bytes = Gauge("worldgen_cache_bytes", "Bytes held by the response cache", registry=r)
@@ -60,7 +60,7 @@ class Metrics:
         )
         self.shed_early_total = Counter(
             "worldgen_http_shed_early",
-            "Chunk requests refused with 503 by the HTTP protocol itself, before the ASGI app "
+            "Chunk requests refused with 503 by the HTTP protocol itself, before any task "
             "(not in the request latency histogram; also counted in worldgen_overloaded)",
             ["route"],
             registry=r,

@@ -267,7 +267,8 @@ class WorkerPool:
             # being replaced too (then fewer slots are running and more jobs wait).
             if self.running() + len(self._pending) >= self.capacity:
                 raise self.overloaded()
-            loop = asyncio.get_running_loop()
+            loop = self._loop  # the one start() ran on (asyncio.get_running_loop() costs a getpid())
+            assert loop is not None
             job = _Job(key, fn, args, loop.create_future())
             job.future.add_done_callback(_retrieve)
             job.timer = loop.call_later(self.job_timeout, self._on_timeout, job)

@@ -152,7 +152,7 @@ class ChunkService:
         etag = self.map_etag(seed, x0, z0, width, height, scale)
         return await self._get("map", etag, worker.build_map, seed, x0, z0, width, height, scale)
 
-    # -- early shedding (server.fastpath.early_shedder) -----------------------------------------
+    # -- early shedding (server.fastpath.DirectChunks) ---------------------------------------------
     # The HTTP protocol decides as each request head arrives, but the requests it lets through
     # reach the service only when their tasks run, after the rest of the loop iteration: in a
     # burst of thousands it would let them all through (and the app would refuse most of them, at
@@ -199,10 +199,16 @@ class ChunkService:
         if mark == 2 and self._admitted:
             self._admitted -= 1
 
-    async def _get(self, kind: str, etag: str, fn: Any, *args: Any) -> Body:
+    def cached(self, kind: str, etag: str) -> Body | None:
+        """The body for ``etag`` if this process's cache holds it (counted as a hit), else None."""
         body = self._cache.get(etag)
         if body is not None:
             self._metrics.child(self._metrics.cache_hits, kind).inc()
+        return body
+
+    async def _get(self, kind: str, etag: str, fn: Any, *args: Any) -> Body:
+        body = self.cached(kind, etag)
+        if body is not None:
             return body
         self._metrics.child(self._metrics.cache_misses, kind).inc()
         if self._shared is not None:  # second level, shared by replicas (None when Redis fails)

@@ -50,6 +50,13 @@ class Settings(BaseSettings):
     )
     max_headers: int = Field(default=100, ge=8, description="Most request headers, else 431")
     # <<< connection limits
+    direct_replies: bool = Field(
+        default=True,
+        description=(
+            "Chunk GETs are answered by the HTTP protocol itself, without an ASGI request cycle "
+            "(server.fastpath.DirectChunks; off with CORS or the access log)"
+        ),
+    )
 
     # -- pool ---------------------------------------------------------------------------------
     workers: int = Field(default_factory=_default_workers, ge=1, le=256, description="Pool processes")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import gzip
 import json
+from collections.abc import Iterator
 
 import httpx
 import pytest
@@ -258,3 +259,99 @@ def test_unusual_requests_fall_through_to_the_routes(server: RunningServer, clie
     assert client.get(url + "?ao=5", headers=IDENTITY).status_code == 422
     assert client.get(mesh_url(server, (0, 99, 0)), headers=IDENTITY).status_code == 422
     assert _fast_responses(client, server) == before
+
+
+@pytest.fixture(scope="module")
+def asgi_server() -> Iterator[RunningServer]:
+    """A second server with direct replies off: chunk GETs take the ASGI fast path."""
+    from server_fixtures import start_server
+
+    with start_server(workers=1, direct_replies=False) as running:
+        yield running
+
+
+def _metric_count(client: httpx.Client, url: str, prefix: str) -> float:
+    lines = client.get(f"{url}/metrics").text.splitlines()
+    return sum(float(line.split()[-1]) for line in lines if line.startswith(prefix))
+
+
+def test_direct_replies_equal_the_asgi_fast_path(
+    server: RunningServer, asgi_server: RunningServer, client: httpx.Client  # noqa: F811
+) -> None:
+    """The protocol's direct replies (the shared server) and the ASGI fast path (direct replies off)
+    answer every kind of chunk request with the same status, headers (but the date) and bytes: a
+    miss, a hit, each content coding, 304 and a failed condition, HEAD, a route's 422 and an
+    unusual query (both left to the routes); and both count the request in the latency histogram."""
+    paths = [
+        "/v1/worlds/direct/chunks/0/0/0/mesh",
+        "/v1/worlds/direct/chunks/0/0/0/mesh",  # now a hit
+        "/v1/worlds/direct/chunks/2/0/1/mesh?layout=standard&ao=3&mesher=greedy",
+        "/v1/worlds/direct/chunks/2/0/1/voxels?padding=0",
+        "/v1/worlds/direct/chunks/0/9/0/voxels",  # sky: the constant fast path in the worker
+        "/v1/worlds/direct/chunks/0/99/0/mesh",  # 422 from the routes
+        "/v1/worlds/direct/chunks/0/0/0/mesh?ao=5",  # 422 from the routes
+        "/v1/worlds/direct/chunks/0/0/0/mesh?extra=1",  # 200 from the routes
+    ]
+    assert server.server.config.http.limits.direct is not None  # type: ignore[union-attr]
+    assert asgi_server.server.config.http.limits.direct is None  # type: ignore[union-attr]
+    count = "worldgen_http_request_duration_seconds_count{"
+    for base in (server.url, asgi_server.url):
+        assert httpx.get(base + "/readyz", timeout=60).status_code == 200
+    before = {u: _metric_count(client, u, count) for u in (server.url, asgi_server.url)}
+    requests = 0
+    bases = (server.url, asgi_server.url)
+    for path in paths:
+        for encoding in ("identity", "gzip", "zstd"):
+            got = [_get_raw(client, base + path, {"accept-encoding": encoding}) for base in bases]
+            assert got[0] == got[1], (path, encoding, got[0][:2], got[1][:2])
+            requests += 1
+            status, headers, _ = got[0]
+            if status != 200:
+                continue
+            for cond, want in ((headers["etag"], 304), ('"other"', 200)):
+                h = {"accept-encoding": encoding, "if-none-match": cond}
+                got = [_get_raw(client, base + path, h) for base in bases]
+                assert got[0] == got[1] and got[0][0] == want, (path, encoding, cond)
+                requests += 1
+            heads = [client.head(base + path, headers={"accept-encoding": encoding}) for base in bases]
+            assert heads[0].status_code == heads[1].status_code
+            requests += 1
+    for u in (server.url, asgi_server.url):
+        assert _metric_count(client, u, count) - before[u] >= requests  # (+ the /metrics scrapes)
+
+
+def test_a_client_that_leaves_withdraws_its_queued_build() -> None:
+    """A chunk miss answered directly is a task waiting on the pool; the client closing its
+    connection cancels it, and a queued job nobody waits for any more is dropped before a worker
+    gets it (with the ASGI path the request would run on and build it anyway)."""
+    import socket
+    import time
+
+    from server_fixtures import start_server
+
+    from server.service import MeshOptions
+    from worldgen.coords import ChunkCoord
+    from worldgen.seeds import seed_to_int
+
+    with start_server(workers=1, queue_limit=4, build_delay=0.6) as running:
+        pool = running.app.state.pool
+        port = int(running.url.rsplit(":", 1)[1])
+        socks = []
+        try:
+            for i in range(3):  # 1 running, 1 prefetched in the worker, 1 in our queue
+                s = socket.create_connection(("127.0.0.1", port))
+                s.sendall(f"GET /v1/worlds/leave/chunks/{i}/0/0/mesh HTTP/1.1\r\nhost: t\r\n\r\n".encode())
+                socks.append(s)
+            deadline = time.monotonic() + 5
+            while pool.queue_depth() < 1 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            queued = running.app.state.chunks.mesh_etag(seed_to_int("leave"), ChunkCoord(2, 0, 0), MeshOptions())
+            assert pool.queue_depth() == 1 and pool.has_job(queued)
+            socks.pop().close()
+            while pool.queue_depth() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert pool.queue_depth() == 0 and not pool.has_job(queued), "the build was not withdrawn"
+        finally:
+            for s in socks:
+                s.close()
+

@@ -13,6 +13,7 @@ import pytest
 from _stream_helpers import metric
 from server_fixtures import RunningServer, start_server
 
+from server.errors import Overloaded, unavailable_response
 from worldgen import World
 from worldgen.coords import ChunkCoord
 
@@ -132,8 +133,12 @@ def test_full_queue_sheds_in_the_protocol_keeps_the_connection_and_serves_hits(t
                 before = metric(url, "worldgen_http_shed_early_total", MESH_ROUTE_LABEL)
                 (status, headers, body), = _raw(s, _get("/v1/worlds/shed/chunks/5/0/0/mesh"), 1)
                 assert status == 503 and int(headers["retry-after"]) >= 1, (status, headers)
+                assert set(headers) == {"content-type", "content-length", "retry-after", "date"}
                 assert headers["content-type"] == "application/json"
-                assert json.loads(body)["field"] is None and "queue" in json.loads(body)["detail"]
+                detail = json.loads(body)["detail"]
+                assert json.loads(body)["field"] is None and "queue" in detail
+                # The app's 503 for the same refusal, byte for byte (server.errors).
+                assert body == unavailable_response(Overloaded(detail, int(headers["retry-after"]))).body
                 after = metric(url, "worldgen_http_shed_early_total", MESH_ROUTE_LABEL)
                 assert after == before + 1, "refused by the protocol, not by the app"
                 # Same connection: a hit, then pipelined (a refused miss, a hit, /healthz) in order.
@@ -144,37 +149,6 @@ def test_full_queue_sheds_in_the_protocol_keeps_the_connection_and_serves_hits(t
             return [r.status_code for r in await asyncio.gather(*tasks)]
 
     assert asyncio.run(fill()) == [200, 200, 200]
-
-
-def test_early_503_bytes_are_the_app_503_as_a_whole_http_response() -> None:
-    """The protocol writes :func:`server.errors.unavailable_response` as raw bytes: a well-framed
-    HTTP/1.1 503 (length matches the body) with its Retry-After and JSON body."""
-    import httptools
-
-    from server.errors import Overloaded, unavailable_response
-    from server.fastpath import _response_503
-
-    message = "the build queue is full (1 jobs waiting); retry later"
-    raw = _response_503(message, 3)
-    got: dict[str, object] = {"headers": {}, "body": b""}
-
-    class Sink:
-        def on_header(self, name: bytes, value: bytes) -> None:
-            got["headers"][name.decode().lower()] = value.decode()  # type: ignore[index]
-
-        def on_body(self, body: bytes) -> None:
-            got["body"] += body  # type: ignore[operator]
-
-        def on_message_complete(self) -> None:
-            got["complete"] = True
-
-    parser = httptools.HttpResponseParser(Sink())
-    parser.feed_data(raw)
-    assert got.get("complete") and parser.get_status_code() == 503
-    assert got["headers"] == {"content-length": str(len(got["body"])), "content-type": "application/json",  # type: ignore[arg-type]
-                              "retry-after": "3"}  # fmt: skip
-    assert json.loads(got["body"]) == {"detail": message, "field": None}  # type: ignore[arg-type]
-    assert got["body"] == unavailable_response(Overloaded(message, 2.2)).body
 
 
 def test_a_burst_is_shed_by_the_protocol_not_let_through_to_the_app(tiny: Tiny) -> None:

@@ -107,6 +107,7 @@ def test_lifespan_freezes_the_startup_heap_and_unfreezes_it_on_shutdown() -> Non
         async with app.router.lifespan_context(app):
             return gc.get_freeze_count()
 
+    gc.unfreeze()  # a server another module started in this process may have frozen its own heap
     assert gc.get_freeze_count() == 0
     assert asyncio.run(run()) > 20_000
     assert gc.get_freeze_count() == 0

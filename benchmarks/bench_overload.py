@@ -403,8 +403,8 @@ def peak_rate(coldget_exe: str, url: str, seconds: float, connections: int, roun
     return {"chunks_per_s": best["req_per_s"], "rounds": runs, "connections": connections, "seconds": seconds}
 
 
-def cpu_split(srv: ServerProcess) -> tuple[float, float]:
-    """CPU seconds (user + system) so far of the server process and of its pool workers."""
+def cpu_split(srv: ServerProcess) -> tuple[float, float, float]:
+    """CPU seconds so far: the server process (user + system), its system part, its pool workers."""
     p = psutil.Process(srv.proc.pid)
     t = p.cpu_times()
     workers = 0.0
@@ -412,7 +412,21 @@ def cpu_split(srv: ServerProcess) -> tuple[float, float]:
         with contextlib.suppress(psutil.Error):
             qt = q.cpu_times()
             workers += qt.user + qt.system
-    return t.user + t.system, workers
+    return t.user + t.system, t.system, workers
+
+
+def machine_cpu() -> dict[str, float]:
+    """Machine-wide CPU seconds so far by kind, from /proc/stat: softirq time (on loopback, TCP
+    receive processing often runs there, charged to no process), idle and steal."""
+    with open("/proc/stat") as f:
+        fields = f.readline().split()[1:]
+    tick = os.sysconf("SC_CLK_TCK")
+    names = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+    return {n: int(v) / tick for n, v in zip(names, fields, strict=False)}
+
+
+def cores(before: dict[str, float], after: dict[str, float], wall: float) -> dict[str, float]:
+    return {k: (after[k] - before[k]) / wall for k in ("softirq", "idle", "steal")}
 
 
 def _ms(v: float | None) -> str:
@@ -421,6 +435,7 @@ def _ms(v: float | None) -> str:
 
 def markdown(fig: dict[str, Any]) -> str:
     o, c = fig["overload"], fig["criteria"]
+    pc, oc = fig["peak"]["cpu_cores"], o["cpu_cores"]
     extra = "".join(f", {k}={v}" for k, v in fig["extra_settings"].items())
     rounds = ", ".join(f"{r['req_per_s']:.0f}" for r in fig["peak"]["rounds"])
     lines = [
@@ -445,8 +460,9 @@ def markdown(fig: dict[str, Any]) -> str:
         "",
         f"- Peak (closed loop, {fig['peak']['connections']} connections, distinct cold surface chunks, best of "
         f"{len(fig['peak']['rounds'])} x {fig['peak']['seconds']:g} s): **{fig['peak']['chunks_per_s']:.0f} chunks/s** "
-        f"(rounds: {rounds}); CPU meanwhile: server event loop {fig['peak']['cpu_cores']['server_event_loop']:.2f} "
-        f"cores, pool workers {fig['peak']['cpu_cores']['pool_workers']:.2f}.",
+        f"(rounds: {rounds}); CPU meanwhile: server event loop {pc['server_event_loop']:.2f} cores "
+        f"({pc['server_event_loop_kernel']:.2f} in the kernel), pool workers {pc['pool_workers']:.2f}; "
+        f"machine-wide softirq {pc['softirq']:.2f}, idle {pc['idle']:.2f}, steal {pc['steal']:.2f}.",
         f"- Offered: asked {o['rate_asked']:.0f} req/s ({fig['factor']:g}x) for {o['seconds']:g} s on up to "
         f"{fig['max_conn']} connections: sent {o['sent']} of {o['scheduled']} scheduled "
         f"(**{o['offered_per_s']:.0f} req/s**), {o['skipped_no_connection']} skipped (no free connection), "
@@ -455,8 +471,10 @@ def markdown(fig: dict[str, Any]) -> str:
         f"- Served: {o['served_in_window']} 200s within the window = **{o['served_per_s']:.0f} chunks/s** "
         f"({c_ratio(fig):.0%} of peak); per second: {', '.join(str(x) for x in o['served_each_second'])}.",
         f"- 503s answered per second: {', '.join(str(x) for x in o['shed_each_second'])}.",
-        f"- CPU (cores, over the phase): server event loop {o['cpu_cores']['server_event_loop']:.2f}, "
-        f"pool workers {o['cpu_cores']['pool_workers']:.2f}, overget {o['cpu_cores']['client']:.2f}.",
+        f"- CPU (cores, over the phase): server event loop {oc['server_event_loop']:.2f} "
+        f"({oc['server_event_loop_kernel']:.2f} in the kernel), pool workers {oc['pool_workers']:.2f}, "
+        f"overget {oc['client']:.2f}; machine-wide softirq {oc['softirq']:.2f}, idle {oc['idle']:.2f}, "
+        f"steal {oc['steal']:.2f}.",
         f"- Retry-After on 503s: {', '.join(f'{k}: {v}' for k, v in o['retry_after'].items()) or 'no 503s'}.",
         f"- /healthz every 20 ms on its own connection: {o['healthz_probes']} probes, p50 {_ms(o['healthz_p50_ms'])}, "
         f"p99 {_ms(o['healthz_p99_ms'])}, max {_ms(o['healthz_max_ms'])}, non-200 {o['healthz_non200']}.",
@@ -519,12 +537,14 @@ def main() -> None:
         drained(srv, timeout=30.0)
         fig["idle_rss_mib"] = srv.rss() / MiB
         print(f"idle RSS {fig['idle_rss_mib']:.0f} MiB; peak ...", flush=True)
-        cpu0, t0 = cpu_split(srv), time.monotonic()
+        cpu0, m0, t0 = cpu_split(srv), machine_cpu(), time.monotonic()
         fig["peak"] = peak_rate(coldget, srv.url, a.peak_seconds, a.peak_conn, a.peak_rounds)
-        cpu1, wall = cpu_split(srv), time.monotonic() - t0
+        cpu1, m1, wall = cpu_split(srv), machine_cpu(), time.monotonic() - t0
         fig["peak"]["cpu_cores"] = {
             "server_event_loop": (cpu1[0] - cpu0[0]) / wall,
-            "pool_workers": (cpu1[1] - cpu0[1]) / wall,
+            "server_event_loop_kernel": (cpu1[1] - cpu0[1]) / wall,
+            "pool_workers": (cpu1[2] - cpu0[2]) / wall,
+            **cores(m0, m1, wall),
         }
         peak = fig["peak"]["chunks_per_s"]
         drained(srv, timeout=30.0)
@@ -532,18 +552,20 @@ def main() -> None:
         print(f"peak {peak:.0f} chunks/s; offering {rate:.0f} req/s for {a.seconds:g} s ...", flush=True)
         paths = distinct_paths(int(rate * a.seconds) + 10, "over")
         srv.peak_rss = 0
-        cpu0 = cpu_split(srv)
+        cpu0, m0, t0 = cpu_split(srv), machine_cpu(), time.monotonic()
         with srv.sampling(0.1):
             run = run_overget(overget, srv.port, paths, rate, a.seconds, a.max_conn)
-        cpu1 = cpu_split(srv)
+        cpu1, m1, machine_wall = cpu_split(srv), machine_cpu(), time.monotonic() - t0
         fig["peak_rss_mib"] = srv.peak_rss / MiB
         fig["overload"] = summarise(run, rate, a.seconds)
         # where the 2 cores went during the overload phase (CPU seconds over its wall time)
         wall = run["counters"]["seconds"]
         fig["overload"]["cpu_cores"] = {
             "server_event_loop": (cpu1[0] - cpu0[0]) / wall,
-            "pool_workers": (cpu1[1] - cpu0[1]) / wall,
+            "server_event_loop_kernel": (cpu1[1] - cpu0[1]) / wall,
+            "pool_workers": (cpu1[2] - cpu0[2]) / wall,
             "client": run["client_cpu_s"] / wall,
+            **cores(m0, m1, machine_wall),  # machine-wide, over the client's whole run
         }
         fig["after"] = drained(srv, timeout=30.0)
     finally:

@@ -44,12 +44,12 @@ def uvicorn_config(settings: Settings) -> uvicorn.Config:
     from .logs import log_config
 
     app = create_app(settings)
-    # Direct replies bypass the ASGI stack, so also its CORS headers and the access log: with
-    # either on, chunk requests take the ASGI fast path (cross-origin clients see readable
-    # responses, 503s included; every request is logged).
+    # Direct replies bypass the ASGI stack, so also its CORS headers and the access log. With CORS
+    # every chunk request takes the ASGI fast path (cross-origin clients see readable responses,
+    # 503s included); with the access log, or direct replies off, only the early 503s are direct.
     chunks = lambda: getattr(app.state, "chunks", None)  # noqa: E731 (set in the lifespan)
-    on = settings.direct_replies and not (settings.cors_origins or settings.access_log)
-    direct = DirectChunks(chunks, app.state.metrics) if on else None
+    replies = settings.direct_replies and not settings.access_log
+    direct = None if settings.cors_origins else DirectChunks(chunks, app.state.metrics, replies=replies)
     limits = HttpLimits(
         request_read_timeout=settings.request_read_timeout,
         max_header_bytes=settings.max_header_bytes,

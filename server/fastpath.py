@@ -18,6 +18,7 @@ the FastAPI routes; tests pin that all three give the same status, headers and b
 
 from __future__ import annotations
 
+import asyncio
 import functools
 import math
 import re
@@ -49,7 +50,7 @@ from .http import IMMUTABLE, etag_matches, negotiate_encoding
 from .limits import ADMITTED_KEY
 from .metrics import Metrics
 from .routes.chunks import MESH_MEDIA_TYPE, MESH_ROUTE, VOXELS_MEDIA_TYPE, VOXELS_ROUTE
-from .service import Body, ChunkService, Encoding, MeshOptions, variant_etag
+from .service import Body, Building, ChunkService, Encoding, MeshOptions, variant_etag
 
 __all__ = ["ChunkFastPath", "DirectChunks", "Reply"]
 
@@ -158,7 +159,8 @@ class DirectChunks:
       it); the protocol puts the mark in ``scope[ADMITTED_KEY]`` (see ChunkService.let_through);
     * a :data:`Reply`: the whole answer now: a cached chunk (200), ``304``, or the early 503 of
       a miss the full queue would refuse;
-    * a coroutine whose result is the :data:`Reply`: a miss, built in the pool (run as a task).
+    * a coroutine or a task whose result is the :data:`Reply`: a miss being built in the pool (its
+      build is queued at once), or a compressed variant being made.
 
     Through the ASGI stack every request paid a request cycle, a scope, eight middleware layers
     and two send events, and on 2 cores the event loop's time is taken from the pool workers
@@ -170,14 +172,21 @@ class DirectChunks:
     reaches the service (ChunkService.let_through / arrived), so a burst arriving in one loop
     iteration is refused here, not let through whole."""
 
-    def __init__(self, service: Callable[[], ChunkService | None], metrics: Metrics) -> None:
+    def __init__(
+        self, service: Callable[[], ChunkService | None], metrics: Metrics, *, replies: bool = True
+    ) -> None:
         self._service = service
         self._found: ChunkService | None = None  # once the lifespan has made it (app.state is slow)
         self._metrics = metrics
+        self._replies = replies
+        """False: only the early 503s, everything else goes on to the app (with the access log on:
+        the log still sees every request it answers)."""
+        self.replies = 0
+        """Chunk requests answered (or being answered) here other than early 503s."""
 
     def __call__(
         self, method: bytes, url: bytes, headers: list[tuple[bytes, bytes]]
-    ) -> Reply | Coroutine[Any, Any, Reply] | int | None:
+    ) -> Reply | Coroutine[Any, Any, Reply] | asyncio.Task[Reply] | int | None:
         svc = self._found
         if svc is None:
             svc = self._found = self._service()
@@ -206,6 +215,9 @@ class DirectChunks:
                 self._metrics.overloaded.inc()
                 self._metrics.child(self._metrics.shed_early_total, route).inc()
                 return _reply_503(refusal.message, max(1, math.ceil(refusal.retry_after)))
+        if not self._replies:  # refusals only: everything else goes on to the app, counted
+            return svc.let_through(etag)
+        self.replies += 1
         encoding = negotiate_encoding(accept)
         tag = variant_etag(etag, encoding)
         if etag_matches(if_none_match, tag):
@@ -216,7 +228,17 @@ class DirectChunks:
             if data is not None:
                 return self._done(route, start, self._ok(kind, tag, encoding, data))
             return self._encode(kind, tag, encoding, body, start)
-        return self._build(svc, svc.let_through(etag), target, tag, encoding, start)
+        _, seed, coord, opts, padding, _ = target
+        try:
+            # Queued (or joined) now, not when a task first runs: the pool counts it at once.
+            building = svc.start_mesh(seed, coord, opts) if kind == "mesh" else svc.start_voxels(seed, coord, padding)
+        except ServiceUnavailable as exc:
+            return self._unavailable(route, start, exc)
+        started: list[bool] = []
+        task = svc.loop.create_task(self._build(svc, building, started, target, tag, encoding, start))
+        if building is not None:
+            task.add_done_callback(functools.partial(_abandon_unstarted, svc, building, started))
+        return task
 
     def _ok(self, kind: str, tag: str, encoding: Encoding, data: bytes) -> Reply:
         m = self._metrics
@@ -240,24 +262,43 @@ class DirectChunks:
         data = await svc.encoded(body, encoding)
         return self._done(_MEDIA[kind][1], start, self._ok(kind, tag, encoding, data))
 
+    def _unavailable(self, route: str, start: float, exc: ServiceUnavailable) -> Reply:
+        if isinstance(exc, Overloaded):
+            self._metrics.overloaded.inc()
+        return self._done(route, start, _app_reply(unavailable_response(exc)))
+
     async def _build(
-        self, svc: ChunkService, mark: int, target: _Target, tag: str, encoding: Encoding, start: float
+        self,
+        svc: ChunkService,
+        building: Building | None,
+        started: list[bool],
+        target: _Target,
+        tag: str,
+        encoding: Encoding,
+        start: float,
     ) -> Reply:
-        svc.arrived(mark)
+        started.append(True)
         kind, seed, coord, opts, padding, _ = target
         route = _MEDIA[kind][1]
         try:
-            body = await (svc.mesh(seed, coord, opts) if kind == "mesh" else svc.voxels(seed, coord, padding))
+            if building is not None:
+                body = await svc.finish(building)
+            else:  # a shared cache: looked up there first, by the usual path
+                body = await (svc.mesh(seed, coord, opts) if kind == "mesh" else svc.voxels(seed, coord, padding))
         except ServiceUnavailable as exc:
-            if isinstance(exc, Overloaded):
-                self._metrics.overloaded.inc()
-            return self._done(route, start, _app_reply(unavailable_response(exc)))
+            return self._unavailable(route, start, exc)
         except WorldgenError as exc:
             return self._done(route, start, _app_reply(worldgen_error_response(exc)))
         except BuildFailed as exc:
             return self._done(route, start, _app_reply(build_failed_response(exc)))
         data = await svc.encoded(body, encoding)
         return self._done(route, start, self._ok(kind, tag, encoding, data))
+
+
+def _abandon_unstarted(svc: ChunkService, building: Building, started: list[bool], _: object) -> None:
+    """A task cancelled before its first step never reached ChunkService.finish: release its build."""
+    if not started:
+        svc.abandon(building)
 
 
 _STATUS = {status: str(status) for status in (200, 304, 422, 500, 503)}

@@ -30,8 +30,9 @@ A WebSocket upgrade hands the transport to the WebSocket protocol: every timer o
 cancelled then (the WebSocket has its own idle timeout and ``ws_max_size``).
 
 It also carries **direct replies** (``direct``, :class:`server.fastpath.DirectChunks`): once a
-request head is complete, and only between requests (no response in progress, nothing pipelined),
-the hook may answer it without an ASGI request cycle: at once (a cached chunk, a 304, an early
+request head is complete, and only when no response is in progress on the connection (none being
+built, none queued) and the client reads its responses, the hook may answer it without an ASGI
+request cycle: at once (a cached chunk, a 304, an early
 503), or from a task (a miss being built). While that task runs, a stand-in for uvicorn's request
 cycle keeps requests pipelined behind it waiting, in order; a disconnect cancels the task (its
 build is withdrawn if no one else waits for it); a graceful shutdown lets it finish and closes.
@@ -61,8 +62,8 @@ class HttpLimits:
     write_stall_timeout: float = 30.0
     direct: Callable[[bytes, bytes, list[tuple[bytes, bytes]]], Any] | None = None
     """Called with (method, request target, headers) once a head is complete, between requests:
-    a reply ``(status, header lines, body)`` to write at once, a coroutine to run for the reply, an
-    int to let the request through to the app with ``scope[ADMITTED_KEY]`` set to it, or None (see
+    a reply ``(status, header lines, body)`` to write at once, a coroutine or a task for the reply,
+    an int to let the request through to the app with ``scope[ADMITTED_KEY]`` set to it, or None (see
     :class:`server.fastpath.DirectChunks`)."""
 
 
@@ -156,7 +157,9 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         if self.transport is None or self.transport.is_closing():
             return
         cycle = self.cycle
-        if cycle is None or cycle.response_complete or not cycle.response_started:
+        if self._direct:  # answered already while its body still trickles in: just drop it
+            self.transport.close()
+        elif cycle is None or cycle.response_complete or not cycle.response_started:
             # Still in the head, or the app is waiting for the rest of the body: answer 408 (the
             # app then sees a disconnect and its own response goes nowhere).
             self._refuse(408, "the request was not received within the read timeout")
@@ -248,16 +251,30 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         ):
             self._too_large()
             return
+        # A direct reply just before this request (in the same read) armed the keep-alive timer;
+        # uvicorn disarms it only when data arrives, and it must not run during this request.
+        self._unset_keepalive_if_required()
         direct = limits.direct
         # Only between requests (no response in progress, nothing pipelined behind one), so the
-        # answer cannot overtake an earlier response on this connection.
+        # answer cannot overtake an earlier response on this connection; and only while the
+        # client reads: with the write buffer full the request takes the app's cycle, which waits
+        # for it to drain and holds back the requests behind it (else a client that pipelines
+        # and never reads would make us buffer without bound).
         if (
             direct is not None
             and not self.pipeline
             and (self.cycle is None or self.cycle.response_complete)
+            and not self.flow.write_paused
+            and not self.transport.is_closing()
             and not self.parser.should_upgrade()  # a WebSocket never reaches the fast path's count
         ):
-            reply = direct(self.parser.get_method(), self.url, self.headers)
+            try:
+                reply = direct(self.parser.get_method(), self.url, self.headers)
+            except Exception:  # a bug: httptools would turn it into a 400 and hide it
+                self.logger.exception("Exception in a direct reply")
+                self._direct = True
+                self._write_reply(_INTERNAL_ERROR, False)
+                return
             if reply is None:
                 super().on_headers_complete()
             elif isinstance(reply, int):
@@ -296,11 +313,12 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             self.transport.close()
         self.on_response_complete()  # counts the request; then the keep-alive timer or the next request
 
-    def _start_pending(self, coro: Any, keep_alive: bool) -> None:
+    def _start_pending(self, reply: Any, keep_alive: bool) -> None:
         pending = _PendingReply(keep_alive)
         self.cycle = pending  # type: ignore[assignment]  # a stand-in: see _PendingReply
         self._pending = pending
-        task = pending.task = self.loop.create_task(coro)
+        task: asyncio.Task[Any] = reply if isinstance(reply, asyncio.Task) else self.loop.create_task(reply)
+        pending.task = task
         self.tasks.add(task)  # a graceful shutdown waits for it, as for the app's requests
         task.add_done_callback(self._pending_done)
 
@@ -311,11 +329,14 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             return
         self._pending = None
         pending.response_complete = True
-        if task.cancelled() or pending.disconnected or self.transport.is_closing():
+        exc = None if task.cancelled() else task.exception()  # retrieved in every case
+        if pending.disconnected or self.transport.is_closing():
             return
-        exc = task.exception()
-        if exc is not None:
-            self.logger.error("Exception in a direct chunk reply", exc_info=exc)
+        if task.cancelled() or exc is not None:
+            # Cancelled with the client still there (the pool closing, a shutdown timeout), or a
+            # bug: answer 500 and close, as uvicorn does for the app.
+            if exc is not None:
+                self.logger.error("Exception in a direct reply", exc_info=exc)
             self._write_reply(_INTERNAL_ERROR, False)
             return
         self._write_reply(task.result(), pending.keep_alive)

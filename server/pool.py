@@ -52,7 +52,7 @@ import worldgen.errors as wg_errors
 from . import worker
 from .errors import BuildFailed, BuildTimeout, Overloaded, WorkerCrashed
 
-__all__ = ["WorkerPool"]
+__all__ = ["Job", "WorkerPool"]
 
 log = logging.getLogger("server.pool")
 
@@ -65,7 +65,9 @@ _READ_BYTES_KEPT = 8 << 20
 
 
 @dataclass(eq=False)
-class _Job:
+class Job:
+    """A pool job (one key, shared by every waiter); opaque outside this module."""
+
     key: Hashable
     fn: Callable[..., Any]
     args: tuple[Any, ...]
@@ -86,7 +88,7 @@ class _Worker:
     """Our (read) end of the result pipe."""
     ready: bool = False
     dead: bool = False
-    jobs: collections.OrderedDict[int, _Job] = field(default_factory=collections.OrderedDict)
+    jobs: collections.OrderedDict[int, Job] = field(default_factory=collections.OrderedDict)
     inbuf: bytearray = field(default_factory=lambda: bytearray(_READ_BYTES))
     """Read buffer: bytes [start, end) are read and not yet handled."""
     start: int = 0
@@ -142,8 +144,8 @@ class WorkerPool:
         )
         self._on_restart = on_restart
         self._target = target
-        self._jobs: dict[Hashable, _Job] = {}
-        self._pending: collections.OrderedDict[Hashable, _Job] = collections.OrderedDict()
+        self._jobs: dict[Hashable, Job] = {}
+        self._pending: collections.OrderedDict[Hashable, Job] = collections.OrderedDict()
         self._workers: list[_Worker] = []
         self._ids = itertools.count()
         self._avg_seconds = 0.05
@@ -236,6 +238,12 @@ class WorkerPool:
     def capacity(self) -> int:
         return self.slots + self.queue_limit
 
+    @property
+    def loop(self) -> asyncio.AbstractEventLoop:
+        """The event loop :meth:`start` ran on."""
+        assert self._loop is not None, "the pool has not started"
+        return self._loop
+
     def queue_depth(self) -> int:
         return len(self._pending)
 
@@ -259,6 +267,12 @@ class WorkerPool:
     # -- jobs ---------------------------------------------------------------------------------
     async def run(self, key: Hashable, fn: Callable[..., Any], *args: Any) -> Any:
         """Run ``fn(*args)`` in a worker; identical ``key`` in flight share one job."""
+        return await self.wait(self.submit(key, fn, *args))
+
+    def submit(self, key: Hashable, fn: Callable[..., Any], *args: Any) -> Job:
+        """The job for ``key``: joined if one is in flight, else queued now (synchronously: a caller
+        that cannot await yet is counted at once). Raises :class:`Overloaded` when the queue is
+        full. Pass the job to :meth:`wait` (every submit needs its wait: it holds a waiter)."""
         if self._closed or not self._started:
             raise WorkerCrashed("the worker pool is not running", 1.0)
         job = self._jobs.get(key)
@@ -269,7 +283,7 @@ class WorkerPool:
                 raise self.overloaded()
             loop = self._loop  # the one start() ran on (asyncio.get_running_loop() costs a getpid())
             assert loop is not None
-            job = _Job(key, fn, args, loop.create_future())
+            job = Job(key, fn, args, loop.create_future())
             job.future.add_done_callback(_retrieve)
             job.timer = loop.call_later(self.job_timeout, self._on_timeout, job)
             self.submitted += 1
@@ -277,17 +291,26 @@ class WorkerPool:
             self._pending[key] = job
             self._pump()
         job.waiters += 1
+        return job
+
+    async def wait(self, job: Job) -> Any:
+        """The result of a job from :meth:`submit`. Cancelling this releases the waiter."""
         try:
             return await asyncio.shield(job.future)
         except asyncio.CancelledError:
-            job.waiters -= 1
-            if job.waiters == 0 and not job.started and not job.future.done():
-                self._pending.pop(key, None)
-                self._jobs.pop(key, None)
-                if job.timer is not None:
-                    job.timer.cancel()
-                job.future.cancel()
+            self.release(job)
             raise
+
+    def release(self, job: Job) -> None:
+        """Give up a waiter of :meth:`submit` without waiting (:meth:`wait` does it when cancelled):
+        a job no one waits for any more leaves the queue before a worker gets it."""
+        job.waiters -= 1
+        if job.waiters == 0 and not job.started and not job.future.done():
+            self._pending.pop(job.key, None)
+            self._jobs.pop(job.key, None)
+            if job.timer is not None:
+                job.timer.cancel()
+            job.future.cancel()
 
     def _pump(self) -> None:
         while self._pending:
@@ -298,7 +321,7 @@ class WorkerPool:
             _, job = self._pending.popitem(last=False)
             self._send(w, job)
 
-    def _send(self, w: _Worker, job: _Job) -> None:
+    def _send(self, w: _Worker, job: Job) -> None:
         assert self._loop is not None
         job_id = next(self._ids)
         payload = pickle.dumps((job_id, job.fn, job.args), protocol=pickle.HIGHEST_PROTOCOL)
@@ -427,7 +450,7 @@ class WorkerPool:
         else:
             self._finish(job, exc=BuildFailed(repr(payload)))
 
-    def _on_timeout(self, job: _Job) -> None:
+    def _on_timeout(self, job: Job) -> None:
         if job.future.done():
             return
         log.warning("job %r timed out after %.1f s", job.key, self.job_timeout)
@@ -441,7 +464,7 @@ class WorkerPool:
             if running is job and w.process.is_alive():
                 w.process.kill()  # _on_exit replaces it and hands out the jobs behind this one
 
-    def _finish(self, job: _Job, *, result: Any = None, exc: BaseException | None = None) -> None:
+    def _finish(self, job: Job, *, result: Any = None, exc: BaseException | None = None) -> None:
         if job.timer is not None:
             job.timer.cancel()
         if self._jobs.get(job.key) is job:
@@ -482,7 +505,7 @@ class WorkerPool:
         log.error("pool worker %s exited (code %s); replacing it in %.1f s", w.process.pid, w.process.exitcode, delay)
         jobs = list(w.jobs.values())
         w.jobs.clear()
-        requeue: list[_Job] = []
+        requeue: list[Job] = []
         for i, job in enumerate(jobs):
             if job.future.done():  # timed out: already answered
                 continue

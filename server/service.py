@@ -39,12 +39,13 @@ if TYPE_CHECKING:
 
     from .cache import ResponseCache
     from .metrics import Metrics
-    from .pool import WorkerPool
+    from .pool import Job, WorkerPool
     from .shared_cache import SharedCache
 
 __all__ = [
     "Body",
     "BuildTimeout",
+    "Building",
     "ChunkService",
     "Encoding",
     "MeshOptions",
@@ -72,6 +73,14 @@ class Body:
 
     data: bytes
     etag: str
+
+
+@dataclass(frozen=True)
+class Building:
+    """A miss whose build was queued (or joined) synchronously: see ChunkService.start_mesh."""
+
+    etag: str
+    job: Job
 
 
 def variant_etag(etag: str, encoding: Encoding) -> str:
@@ -206,6 +215,41 @@ class ChunkService:
             self._metrics.child(self._metrics.cache_hits, kind).inc()
         return body
 
+    # -- a miss started synchronously (server.fastpath.DirectChunks) ---------------------------
+    def start_mesh(self, seed: int, coord: ChunkCoord, opts: MeshOptions) -> Building | None:
+        """The synchronous part of :meth:`mesh` for a chunk known not to be cached here: its build
+        is queued (or joined) now; await :meth:`finish` for the body. Raises :class:`Overloaded`
+        at once when the queue is full. None with a shared cache (a miss here is looked up there
+        first: use :meth:`mesh`)."""
+        etag = self.mesh_etag(seed, coord, opts)
+        return self._start("mesh", etag, worker.build_mesh, seed, tuple(coord), opts.layout, opts.ao, opts.mesher)
+
+    def start_voxels(self, seed: int, coord: ChunkCoord, padding: int) -> Building | None:
+        """:meth:`start_mesh` for :meth:`voxels`."""
+        etag = self.voxels_etag(seed, coord, padding)
+        return self._start("voxels", etag, worker.build_voxels, seed, tuple(coord), padding)
+
+    def _start(self, kind: str, etag: str, fn: Any, *args: Any) -> Building | None:
+        if self._shared is not None:
+            return None
+        self._metrics.child(self._metrics.cache_misses, kind).inc()
+        return Building(etag, self._pool.submit(etag, fn, *args))
+
+    async def finish(self, building: Building) -> Body:
+        """The body of a build started by :meth:`start_mesh` / :meth:`start_voxels` (cancelling
+        withdraws it, as for :meth:`mesh`)."""
+        return await self._built(building.etag, building.job)
+
+    def abandon(self, building: Building) -> None:
+        """Give up a build from :meth:`start_mesh` without awaiting :meth:`finish` (its task was
+        cancelled before it ran): withdrawn if no one else waits for it."""
+        self._pool.release(building.job)
+
+    @property
+    def loop(self) -> asyncio.AbstractEventLoop:
+        """The event loop the pool runs on (``asyncio.get_running_loop()`` costs a getpid())."""
+        return self._pool.loop
+
     async def _get(self, kind: str, etag: str, fn: Any, *args: Any) -> Body:
         body = self.cached(kind, etag)
         if body is not None:
@@ -217,7 +261,10 @@ class ChunkService:
                 body = Body(shared, etag)
                 self._cache.put(body)
                 return body
-        data, timings = await self._pool.run(etag, fn, *args)
+        return await self._built(etag, self._pool.submit(etag, fn, *args))
+
+    async def _built(self, etag: str, job: Job) -> Body:
+        data, timings = await self._pool.wait(job)
         for stage, seconds in timings:
             self._metrics.child(self._metrics.build_seconds, stage).observe(seconds)
         body = Body(data, etag)

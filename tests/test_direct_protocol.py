@@ -37,6 +37,8 @@ class Script:
         if path == "/now":
             body = b"now:" + query.get("n", "").encode()
             return 200, b"content-type: text/plain\r\ncontent-length: %d\r\n" % len(body), body
+        if path == "/big":
+            return 200, b"content-length: 20000\r\n", b"b" * 20000
         if path == "/empty":
             return 304, b"etag: \"x\"\r\n", b""
         if path == "/later":
@@ -45,6 +47,8 @@ class Script:
             return self._boom()
         if path == "/mark":
             return 2
+        if path == "/raise":
+            raise RuntimeError("a bug in the hook")
         return None  # the app
 
     async def _later(self, n: str, delay: float) -> tuple[int, bytes, bytes]:
@@ -234,10 +238,82 @@ def test_a_failing_reply_is_a_500_and_the_server_goes_on(direct: Any) -> None:
 def test_a_graceful_shutdown_finishes_the_reply_being_built_then_closes(direct: Any) -> None:
     script, port, server = direct
     with socket.create_connection(("127.0.0.1", port)) as s:
-        s.sendall(get("/later?n=last&d=0.5"))
+        s.sendall(get("/later?n=last&d=2"))
         deadline = time.monotonic() + 5
         while "last" not in script.started and time.monotonic() < deadline:
             time.sleep(0.01)
         server.should_exit = True
         ((status, r),), closed = read_responses(s, 1)
     assert (status, r.body, r.headers.get("connection"), closed) == (200, b"later:last", "close", True)
+
+
+@pytest.fixture()
+def short_keep_alive() -> Iterator[tuple[Script, int, list[Any]]]:
+    """The scripted server with a 1 s keep-alive timeout; also yields its open connections."""
+    script = Script()
+
+    async def app(scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] == "lifespan":
+            while (await receive())["type"] != "lifespan.shutdown":
+                await send({"type": "lifespan.startup.complete"})
+            await send({"type": "lifespan.shutdown.complete"})
+            return
+        if scope["path"] == "/slow":
+            await asyncio.sleep(1.5)
+        body = b"app:" + scope["path"].encode()
+        await send({"type": "http.response.start", "status": 200, "headers": [(b"content-length", b"%d" % len(body))]})
+        await send({"type": "http.response.body", "body": body})
+
+    port = free_port()
+    config = uvicorn.Config(
+        app, host="127.0.0.1", port=port, loop="uvloop", http=guarded_httptools(HttpLimits(direct=script)),
+        lifespan="on", log_level="critical", timeout_keep_alive=1,
+    )  # fmt: skip
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        assert time.monotonic() < deadline and thread.is_alive(), "the server did not start"
+        time.sleep(0.01)
+    try:
+        yield script, port, server.server_state.connections  # type: ignore[misc]
+    finally:
+        server.should_exit = True
+        thread.join(timeout=30)
+
+
+@pytest.mark.parametrize("behind", ["/later?n=slow&d=1.5", "/slow"])
+def test_the_keep_alive_timer_does_not_run_during_a_request_behind_a_direct_reply(
+    short_keep_alive: Any, behind: str
+) -> None:
+    """A direct reply finishes its request inside the parser (and arms the keep-alive timer); a
+    request in the same read behind it, direct or the app's, taking longer than the keep-alive
+    timeout, must still be answered."""
+    _, port, _ = short_keep_alive
+    with socket.create_connection(("127.0.0.1", port)) as s:
+        s.sendall(get("/now?n=1") + get(behind))
+        got, _ = read_responses(s, 2, timeout=5)
+    assert [g[0] for g in got] == [200, 200], got
+
+
+def test_a_client_that_pipelines_and_never_reads_is_not_buffered_without_bound(short_keep_alive: Any) -> None:
+    """Direct replies stop once the connection's write buffer is full: the requests behind take the
+    app's cycle, which waits for the client to read (uvicorn's flow control)."""
+    _, port, connections = short_keep_alive
+    with socket.create_connection(("127.0.0.1", port)) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        s.sendall(get("/big") * 3000)  # 90 KB of requests, each answered with 20 KB
+        time.sleep(1.0)
+        buffered = max(c.transport.get_write_buffer_size() for c in list(connections))
+    assert buffered < 1024 * 1024, f"{buffered} bytes buffered for a client that does not read"
+
+
+def test_an_exception_in_the_hook_is_a_500_not_a_400(direct: Any) -> None:
+    """httptools would turn an exception raised in a parser callback into "Invalid HTTP request"
+    (400), hiding a bug in the hook as a client error."""
+    _, port, _ = direct
+    with socket.create_connection(("127.0.0.1", port)) as s:
+        s.sendall(get("/raise"))
+        ((status, r),), closed = read_responses(s, 1)
+    assert (status, r.body, closed) == (500, b"Internal Server Error", True)

@@ -292,8 +292,9 @@ def test_direct_replies_equal_the_asgi_fast_path(
         "/v1/worlds/direct/chunks/0/0/0/mesh?ao=5",  # 422 from the routes
         "/v1/worlds/direct/chunks/0/0/0/mesh?extra=1",  # 200 from the routes
     ]
-    assert server.server.config.http.limits.direct is not None  # type: ignore[union-attr]
-    assert asgi_server.server.config.http.limits.direct is None  # type: ignore[union-attr]
+    direct = server.server.config.http.limits.direct  # type: ignore[union-attr]
+    refusals_only = asgi_server.server.config.http.limits.direct  # type: ignore[union-attr]
+    replies = (direct.replies, refusals_only.replies)
     count = "worldgen_http_request_duration_seconds_count{"
     for base in (server.url, asgi_server.url):
         assert httpx.get(base + "/readyz", timeout=60).status_code == 200
@@ -318,6 +319,9 @@ def test_direct_replies_equal_the_asgi_fast_path(
             requests += 1
     for u in (server.url, asgi_server.url):
         assert _metric_count(client, u, count) - before[u] >= requests  # (+ the /metrics scrapes)
+    # The GETs of the 5 fast-path paths (3 codings x plain, 304, failed condition) were answered
+    # directly by one server, none by the other (HEAD and the last 3 paths go to the routes).
+    assert direct.replies - replies[0] == 5 * 3 * 3 and refusals_only.replies == replies[1] == 0
 
 
 def test_a_client_that_leaves_withdraws_its_queued_build() -> None:
@@ -333,25 +337,26 @@ def test_a_client_that_leaves_withdraws_its_queued_build() -> None:
     from worldgen.coords import ChunkCoord
     from worldgen.seeds import seed_to_int
 
-    with start_server(workers=1, queue_limit=4, build_delay=0.6) as running:
+    with start_server(workers=1, queue_limit=4, build_delay=2.0) as running:
         pool = running.app.state.pool
+        service = running.app.state.chunks
         port = int(running.url.rsplit(":", 1)[1])
-        socks = []
+        socks: dict[str, socket.socket] = {}
         try:
-            for i in range(3):  # 1 running, 1 prefetched in the worker, 1 in our queue
+            for i in range(pool.per_worker + 1):  # the worker's slots full, one more in our queue
                 s = socket.create_connection(("127.0.0.1", port))
                 s.sendall(f"GET /v1/worlds/leave/chunks/{i}/0/0/mesh HTTP/1.1\r\nhost: t\r\n\r\n".encode())
-                socks.append(s)
+                socks[service.mesh_etag(seed_to_int("leave"), ChunkCoord(i, 0, 0), MeshOptions())] = s
             deadline = time.monotonic() + 5
             while pool.queue_depth() < 1 and time.monotonic() < deadline:
                 time.sleep(0.01)
-            queued = running.app.state.chunks.mesh_etag(seed_to_int("leave"), ChunkCoord(2, 0, 0), MeshOptions())
-            assert pool.queue_depth() == 1 and pool.has_job(queued)
-            socks.pop().close()
+            assert pool.queue_depth() == 1
+            queued = next(iter(pool._pending))  # whichever request came last
+            socks.pop(queued).close()
             while pool.queue_depth() and time.monotonic() < deadline:
                 time.sleep(0.01)
             assert pool.queue_depth() == 0 and not pool.has_job(queued), "the build was not withdrawn"
         finally:
-            for s in socks:
+            for s in socks.values():
                 s.close()
 

@@ -273,9 +273,16 @@ class RawPool:
         from server.settings import Settings
 
         self.loop = asyncio.new_event_loop()
-        # The server's own worker settings (priority included), only the queue is unbounded.
-        nice = Settings().worker_nice
-        self.pool = WorkerPool(workers, queue_limit=1_000_000, job_timeout=300.0, nice=nice)
+        # The server's own worker settings (priority, prefetch: WORLDGEN_* as for the server), only
+        # the queue is unbounded.
+        settings = Settings()
+        self.pool = WorkerPool(
+            workers,
+            queue_limit=1_000_000,
+            job_timeout=300.0,
+            nice=settings.worker_nice,
+            prefetch=settings.worker_prefetch,
+        )
         self.loop.run_until_complete(self._start())
 
     async def _start(self) -> None:

@@ -49,6 +49,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             start_method=settings.start_method,
             on_restart=metrics.worker_restarts.inc,
             nice=settings.worker_nice,
+            prefetch=settings.worker_prefetch,
         )
         cache = ResponseCache(settings.cache_bytes)
         shared = (

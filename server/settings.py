@@ -70,6 +70,11 @@ class Settings(BaseSettings):
         description="How much lower the pool workers' CPU priority is than the server's (0: the same): builds "
         "yield to the event loop, so cached hits and health checks stay fast while cores are busy",
     )
+    worker_prefetch: int = Field(
+        default=1, ge=0, le=16,
+        description="Jobs each worker holds beyond the one it runs, so it need not wait for a busy event loop "
+        "between builds (jobs handed out cannot be withdrawn when their clients leave)",
+    )
     numba_cache_dir: str | None = Field(
         default=None, description="NUMBA_CACHE_DIR for the workers (default: inherit the environment)"
     )

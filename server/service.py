@@ -289,7 +289,12 @@ class ChunkService:
             return gzip.compress(data, compresslevel=self._gzip_level, mtime=0)
         import zstandard
 
-        return bytes(zstandard.ZstdCompressor(level=self._zstd_level).compress(data))
+        out = zstandard.ZstdCompressor(level=self._zstd_level).compress(data)
+        # zstandard (0.26) allocates its output for the worst case (about the input's size) and
+        # only marks it shorter: kept as is, a 30 KB variant of a 200 KB mesh holds ~200 KB. The
+        # cache counts 30 KB, so with zstd clients the process grew ~1 GB past a 1 GiB budget.
+        # A copy of the exact size costs ~3 us, here in the compression thread.
+        return bytes(memoryview(out))
 
     # -- state --------------------------------------------------------------------------------
     def queue_depth(self) -> int:

@@ -111,3 +111,28 @@ def test_lifespan_freezes_the_startup_heap_and_unfreezes_it_on_shutdown() -> Non
     assert gc.get_freeze_count() == 0
     assert asyncio.run(run()) > 20_000
     assert gc.get_freeze_count() == 0
+
+
+@pytest.mark.parametrize("encoding", ["gzip", "zstd"])
+def test_a_compressed_variant_holds_no_more_memory_than_its_size(encoding: str) -> None:
+    """The cache counts a variant by its length, so its allocation must be about that length.
+    zstandard's compress() returns a bytes object allocated for the worst case (about the input's
+    size) and only marked shorter: kept as is, zstd variants held several times the bytes counted,
+    and a server with zstd clients grew ~1 GB past a 1 GiB budget (benchmarks/LOAD.md)."""
+    import ctypes
+    import random
+
+    from server.metrics import Metrics
+    from server.service import ChunkService
+
+    libc = ctypes.CDLL("libc.so.6")
+    libc.malloc_usable_size.restype = ctypes.c_size_t
+    libc.malloc_usable_size.argtypes = [ctypes.c_void_p]
+    rnd = random.Random(7)
+    # A mesh-like body: compressible, but to well over pymalloc's 512-byte limit (so malloc holds it).
+    data = bytes(rnd.choice(b"\x00\x01\x02\x03\x10\x20\x40\x80") for _ in range(200_000))
+    service = ChunkService(None, ResponseCache(1 << 20), Metrics())  # type: ignore[arg-type]
+    out = service._compress(data, encoding)  # type: ignore[arg-type]
+    assert 4096 < len(out) < len(data) / 2
+    held = libc.malloc_usable_size(id(out))  # a bytes object is one malloc block, header included
+    assert held < len(out) + 4096, f"{held} bytes held for a {len(out)}-byte variant"

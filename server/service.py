@@ -27,6 +27,7 @@ from __future__ import annotations
 import asyncio
 import gzip
 import hashlib
+import threading
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
@@ -120,6 +121,7 @@ class ChunkService:
         self._arriving = 0
         self._admitted = 0
         self._arriving_at = 0.0
+        self._local = threading.local()
 
     # -- identity -----------------------------------------------------------------------------
     def _etag(self, *key: object) -> str:
@@ -287,9 +289,12 @@ class ChunkService:
     def _compress(self, data: bytes, encoding: Encoding) -> bytes:
         if encoding == "gzip":
             return gzip.compress(data, compresslevel=self._gzip_level, mtime=0)
-        import zstandard
+        compressor = getattr(self._local, "zstd", None)
+        if compressor is None:  # one per compression thread: a new one allocates its context (MBs)
+            import zstandard
 
-        out = zstandard.ZstdCompressor(level=self._zstd_level).compress(data)
+            compressor = self._local.zstd = zstandard.ZstdCompressor(level=self._zstd_level)
+        out = compressor.compress(data)
         # zstandard (0.26) allocates its output for the worst case (about the input's size) and
         # only marks it shorter: kept as is, a 30 KB variant of a 200 KB mesh holds ~200 KB. The
         # cache counts 30 KB, so with zstd clients the process grew ~1 GB past a 1 GiB budget.

@@ -17,10 +17,7 @@ is enlarged to 1 MiB, so a 50-200 KiB result arrives whole, with one wakeup, and
 buffer kept per worker (no allocation per read; the result's bytes are copied once, out of it).
 
 Each worker holds at most ``1 + prefetch`` jobs: the one it runs and the next, so it never idles
-waiting for a busy event loop. With a backlog (more than 4 jobs a worker waiting here) it may hold
-8: under a flood one event-loop iteration can outlast several builds (at 4x overload the workers
-waited idle ~0.2 of a core; handing the backlog out earlier served ~35% more chunks/s), and a
-backlog waits either way. A job still in our queue is withdrawn when its last waiter is
+waiting for a busy event loop. A job still in our queue is withdrawn when its last waiter is
 cancelled (client gone, stream moved on); one handed to a worker is finished.
 
 A worker that dies (segfault, OOM kill) is replaced and the restart counted; the job it was running
@@ -65,9 +62,6 @@ _READ_BYTES = 1 << 20
 """Initial size of each worker's read buffer (it grows for a larger message)."""
 _READ_BYTES_KEPT = 8 << 20
 """A buffer that grew beyond this (a large map) is given back once it is empty."""
-_DEEP_JOBS = 8
-"""Jobs a worker may hold while more than ``_DEEP_AFTER`` per worker wait in our queue."""
-_DEEP_AFTER = 4
 
 
 @dataclass(eq=False)
@@ -135,8 +129,6 @@ class WorkerPool:
         self.workers = workers
         self.per_worker = 1 + prefetch
         self.slots = workers * self.per_worker
-        self._deep_per_worker = max(self.per_worker, _DEEP_JOBS)
-        self._deep_after = _DEEP_AFTER * workers
         self.queue_limit = queue_limit
         self.job_timeout = job_timeout
         self.restarts = 0
@@ -322,12 +314,7 @@ class WorkerPool:
 
     def _pump(self) -> None:
         while self._pending:
-            # With a backlog, a worker is given more jobs at once: under a flood one event-loop
-            # iteration can outlast several builds, and a worker holding only the next job would
-            # wait idle for it (measured at 4x: ~0.2 of a core idle while jobs queued). The
-            # backlog waits either way, so handing it out earlier delays nothing.
-            limit = self.per_worker if len(self._pending) <= self._deep_after else self._deep_per_worker
-            free = [w for w in self._workers if w.ready and not w.dead and len(w.jobs) < limit]
+            free = [w for w in self._workers if w.ready and not w.dead and len(w.jobs) < self.per_worker]
             if not free:
                 return
             w = min(free, key=lambda x: len(x.jobs))

@@ -2,8 +2,8 @@
 
 * :class:`DirectChunks`, the hook of the HTTP protocol (server/limits.py): the request is answered
   from its parsed head, with no ASGI request cycle at all (on by default; off with CORS, the access
-  log or ``WORLDGEN_DIRECT_REPLIES=false``). A cached hit costs the event loop ~50 us in all;
-  through the ASGI stack it was ~90 us (cached hits/s 10.8k -> 18.5k, benchmarks/SERVER.md).
+  log or ``WORLDGEN_DIRECT_REPLIES=false``, which keep only its early 503s). Cached hits/s went
+  from 10.8k to 15.7-24.8k (benchmarks/SERVER.md).
 * :class:`ChunkFastPath`, an ASGI middleware used when direct replies are off (and for requests
   pipelined behind a reply in progress): no FastAPI routing or dependency solving (a cached hit
   ~35 us in-process instead of ~220 us).
@@ -164,13 +164,14 @@ class DirectChunks:
 
     Through the ASGI stack every request paid a request cycle, a scope, eight middleware layers
     and two send events, and on 2 cores the event loop's time is taken from the pool workers
-    (benchmarks/bench_server.py: cached hits 10.8k -> 18.5k req/s; the server's main process per
-    cold chunk 326 -> 265 us). The answers are the routes' (tests compare all three paths); the
-    request latency histogram, cache and byte counters are kept the same way. Under overload most
-    requests are refused, and that answer comes first: a parse, a cache membership test and one
-    write, once the pool is at least half full. Misses handed to a task are counted until the task
-    reaches the service (ChunkService.let_through / arrived), so a burst arriving in one loop
-    iteration is refused here, not let through whole."""
+    (benchmarks/bench_server.py: cached hits 10.8k -> 15.7-24.8k req/s). The answers are the
+    routes' (tests compare all three paths); the request latency histogram, cache and byte
+    counters are kept the same way. Under overload most requests are refused, and that answer
+    comes first: a parse, a cache membership test and one write, once the pool is at least half
+    full. A miss answered here has its build queued at once
+    (ChunkService.start_mesh), so a burst arriving in one loop iteration fills the queue as it is
+    parsed and the rest of it is refused here; requests left to the app are counted until their
+    tasks reach the service (ChunkService.let_through / arrived) for the same reason."""
 
     def __init__(
         self, service: Callable[[], ChunkService | None], metrics: Metrics, *, replies: bool = True

@@ -2,7 +2,8 @@
 
 * :class:`DirectChunks`, the hook of the HTTP protocol (server/limits.py): the request is answered
   from its parsed head, with no ASGI request cycle at all (on by default; off with CORS, the access
-  log or ``WORLDGEN_DIRECT_REPLIES=false``, which keep only its early 503s). Cached hits/s went
+  log or ``WORLDGEN_DIRECT_REPLIES=false``, which keep only its early 503s; with CORS there is no
+  hook at all). Cached hits/s went
   from 10.8k to 15.7-24.8k (benchmarks/SERVER.md).
 * :class:`ChunkFastPath`, an ASGI middleware used when direct replies are off (and for requests
   pipelined behind a reply in progress): no FastAPI routing or dependency solving (a cached hit
@@ -168,10 +169,11 @@ class DirectChunks:
     routes' (tests compare all three paths); the request latency histogram, cache and byte
     counters are kept the same way. Under overload most requests are refused, and that answer
     comes first: a parse, a cache membership test and one write, once the pool is at least half
-    full. A miss answered here has its build queued at once
-    (ChunkService.start_mesh), so a burst arriving in one loop iteration fills the queue as it is
-    parsed and the rest of it is refused here; requests left to the app are counted until their
-    tasks reach the service (ChunkService.let_through / arrived) for the same reason."""
+    full. A miss answered here has its build queued at once (ChunkService.start_mesh; with a
+    shared cache it is looked up there first, from the task), so a burst arriving in one loop
+    iteration fills the queue as it is parsed and the rest of it is refused here; requests left
+    to the app are counted until their tasks reach the service (ChunkService.let_through /
+    arrived) for the same reason."""
 
     def __init__(
         self, service: Callable[[], ChunkService | None], metrics: Metrics, *, replies: bool = True

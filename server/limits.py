@@ -254,6 +254,11 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         # A direct reply just before this request (in the same read) armed the keep-alive timer;
         # uvicorn disarms it only when data arrives, and it must not run during this request.
         self._unset_keepalive_if_required()
+        if self.transport.is_closing():
+            # A direct reply just before it closed the connection (connection: close, HTTP/1.0, a
+            # 500): drop the rest of what was read, as uvicorn never starts a request then.
+            self._refused = True
+            return
         direct = limits.direct
         # Only between requests (no response in progress, nothing pipelined behind one), so the
         # answer cannot overtake an earlier response on this connection; and only while the
@@ -330,6 +335,8 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         self._pending = None
         pending.response_complete = True
         exc = None if task.cancelled() else task.exception()  # retrieved in every case
+        if exc is not None and (pending.disconnected or self.transport.is_closing()):
+            self.logger.error("Exception in a direct reply (the client had gone)", exc_info=exc)
         if pending.disconnected or self.transport.is_closing():
             return
         if task.cancelled() or exc is not None:

@@ -317,3 +317,17 @@ def test_an_exception_in_the_hook_is_a_500_not_a_400(direct: Any) -> None:
         s.sendall(get("/raise"))
         ((status, r),), closed = read_responses(s, 1)
     assert (status, r.body, closed) == (500, b"Internal Server Error", True)
+
+
+def test_requests_read_behind_a_direct_reply_that_closed_are_dropped(direct: Any) -> None:
+    """A direct reply that closes the connection (here the 500 of a failing hook on a keep-alive
+    request; llhttp itself stops after ``connection: close``) finishes inside the parser; requests
+    already read behind it must not start (uvicorn never starts one on a closing connection): they
+    would reach the app, and a chunk miss would queue a build for a client that is gone."""
+    script, port, _ = direct
+    with socket.create_connection(("127.0.0.1", port)) as s:
+        s.sendall(get("/raise") + get("/app") + get("/later?n=never&d=0.01"))
+        ((status, _),), closed = read_responses(s, 1)
+    assert (status, closed) == (500, True)
+    time.sleep(0.2)
+    assert script.app_marks == [] and script.started == []

@@ -234,3 +234,26 @@ def test_workers_run_at_a_lower_priority_than_the_server() -> None:
             await pool.close()
 
     asyncio.run(go())
+
+
+def test_a_job_released_before_anyone_waited_leaves_the_queue(h: Harness) -> None:
+    """submit() without wait(): release() withdraws a queued job no one waits for (the direct
+    replies' path when a client leaves before its reply task has run)."""
+
+    async def go() -> None:
+        pool = h.pool
+        busy = [asyncio.ensure_future(pool.run(("busy", i), worker.sleep_job, 0.4)) for i in range(pool.slots)]
+        await asyncio.sleep(0.05)
+        job = pool.submit(("released", 0), worker.sleep_job, 0.01)
+        shared = pool.submit(("released", 1), worker.sleep_job, 0.01)
+        pool.submit(("released", 1), worker.sleep_job, 0.01)  # a second waiter on the same job
+        assert pool.has_job(("released", 0)) and pool.queue_depth() == 2
+        pool.release(job)
+        pool.release(shared)
+        assert not pool.has_job(("released", 0)) and pool.has_job(("released", 1)), "withdrawn only when no one waits"
+        assert pool.queue_depth() == 1
+        pool.release(shared)
+        assert pool.queue_depth() == 0 and not pool.has_job(("released", 1))
+        await asyncio.gather(*busy)
+
+    h.run(go())

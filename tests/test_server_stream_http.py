@@ -251,8 +251,7 @@ def test_a_greedy_client_does_not_starve_another() -> None:
         path = "/v1/worlds/greedy/stream?cx={}&cy=0&cz=0&radius=8"
         held = [open_raw_stream(srv.url, path.format(100 * i)) for i in range(streams)]
         try:
-            # Every stream's window of builds is out: queued, or handed to the workers (with a backlog
-            # they may hold 8 jobs each).
+            # Every stream's window of builds is out: queued, or handed to the workers.
             outstanding = lambda: metric(srv.url, "worldgen_queue_depth") + metric(srv.url, "worldgen_jobs_in_flight")  # noqa: E731
             assert wait_until(lambda: outstanding() >= streams * window, 5)
             assert httpx.get(srv.url + path.format(-100), timeout=10).status_code == 429  # this address is full

@@ -121,7 +121,10 @@ def test_a_compressed_variant_holds_no_more_memory_than_its_size(encoding: str) 
     and a server with zstd clients grew ~1 GB past a 1 GiB budget (benchmarks/LOAD.md)."""
     import ctypes
     import random
+    import sys
 
+    if sys.flags.dev_mode or os.environ.get("PYTHONMALLOC"):
+        pytest.skip("a debug allocator puts the object elsewhere in its malloc block")
     from server.metrics import Metrics
     from server.service import ChunkService
 

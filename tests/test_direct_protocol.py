@@ -7,6 +7,7 @@ failing reply, and a graceful shutdown waiting for it. The chunk hook itself
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import socket
 import threading
 import time
@@ -66,8 +67,10 @@ class Script:
         raise RuntimeError("a bug in a reply")
 
 
-@pytest.fixture()
-def direct() -> Iterator[tuple[Script, int, uvicorn.Server]]:
+@contextlib.contextmanager
+def scripted_server(**config: Any) -> Iterator[tuple[Script, int, uvicorn.Server]]:
+    """A real uvicorn with the :class:`Script` hook and a trivial app (which answers ``app:<path>``,
+    after 1.5 s for ``/slow``) on a free loopback port."""
     script = Script()
 
     async def app(scope: Any, receive: Any, send: Any) -> None:
@@ -77,24 +80,19 @@ def direct() -> Iterator[tuple[Script, int, uvicorn.Server]]:
             await send({"type": "lifespan.shutdown.complete"})
             return
         script.app_marks.append(scope.get(ADMITTED_KEY))
+        if scope["path"] == "/slow":
+            await asyncio.sleep(1.5)
         body = b"app:" + scope["path"].encode()
         await send({"type": "http.response.start", "status": 200, "headers": [(b"content-length", b"%d" % len(body))]})
         await send({"type": "http.response.body", "body": body})
 
     port = free_port()
-    config = uvicorn.Config(
-        app,
-        host="127.0.0.1",
-        port=port,
-        loop="uvloop",
-        http=guarded_httptools(HttpLimits(direct=script)),
-        lifespan="on",
-        log_level="critical",
-        access_log=False,
-        server_header=False,
-        timeout_graceful_shutdown=5,
-    )
-    server = uvicorn.Server(config)
+    server = uvicorn.Server(
+        uvicorn.Config(
+            app, host="127.0.0.1", port=port, loop="uvloop", http=guarded_httptools(HttpLimits(direct=script)),
+            lifespan="on", log_level="critical", access_log=False, server_header=False, **config,
+        )
+    )  # fmt: skip
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
     deadline = time.monotonic() + 30
@@ -106,6 +104,12 @@ def direct() -> Iterator[tuple[Script, int, uvicorn.Server]]:
     finally:
         server.should_exit = True
         thread.join(timeout=30)
+
+
+@pytest.fixture()
+def direct() -> Iterator[tuple[Script, int, uvicorn.Server]]:
+    with scripted_server(timeout_graceful_shutdown=5) as running:
+        yield running
 
 
 class Response:
@@ -250,37 +254,8 @@ def test_a_graceful_shutdown_finishes_the_reply_being_built_then_closes(direct: 
 @pytest.fixture()
 def short_keep_alive() -> Iterator[tuple[Script, int, list[Any]]]:
     """The scripted server with a 1 s keep-alive timeout; also yields its open connections."""
-    script = Script()
-
-    async def app(scope: Any, receive: Any, send: Any) -> None:
-        if scope["type"] == "lifespan":
-            while (await receive())["type"] != "lifespan.shutdown":
-                await send({"type": "lifespan.startup.complete"})
-            await send({"type": "lifespan.shutdown.complete"})
-            return
-        if scope["path"] == "/slow":
-            await asyncio.sleep(1.5)
-        body = b"app:" + scope["path"].encode()
-        await send({"type": "http.response.start", "status": 200, "headers": [(b"content-length", b"%d" % len(body))]})
-        await send({"type": "http.response.body", "body": body})
-
-    port = free_port()
-    config = uvicorn.Config(
-        app, host="127.0.0.1", port=port, loop="uvloop", http=guarded_httptools(HttpLimits(direct=script)),
-        lifespan="on", log_level="critical", timeout_keep_alive=1,
-    )  # fmt: skip
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 30
-    while not server.started:
-        assert time.monotonic() < deadline and thread.is_alive(), "the server did not start"
-        time.sleep(0.01)
-    try:
+    with scripted_server(timeout_keep_alive=1) as (script, port, server):
         yield script, port, server.server_state.connections  # type: ignore[misc]
-    finally:
-        server.should_exit = True
-        thread.join(timeout=30)
 
 
 @pytest.mark.parametrize("behind", ["/later?n=slow&d=1.5", "/slow"])

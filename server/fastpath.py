@@ -24,8 +24,7 @@ import functools
 import math
 import re
 import time
-from collections.abc import Callable, Coroutine
-from typing import Any
+from collections.abc import Callable
 from urllib.parse import parse_qsl
 
 import httptools
@@ -141,12 +140,24 @@ def _lines(headers: list[tuple[bytes, bytes]]) -> bytes:
 def _reply_503(message: str, retry_after: int) -> Reply:
     """:func:`server.errors.unavailable_response` as a :data:`Reply` (the messages and whole-second
     Retry-After values are few, so each is built once)."""
-    app = unavailable_response(Overloaded(message, retry_after))
-    return 503, _lines(app.raw_headers), bytes(app.body)
+    return _as_reply(unavailable_response(Overloaded(message, retry_after)))
 
 
-def _app_reply(response: Response) -> Reply:
+def _as_reply(response: Response) -> Reply:
     return response.status_code, _lines(response.raw_headers), bytes(response.body)
+
+
+def _failure_response(exc: Exception, metrics: Metrics) -> Response:
+    """The app's answer to a failed chunk request (both fast paths answer these themselves:
+    falling through to the routes would build the chunk again)."""
+    if isinstance(exc, ServiceUnavailable):
+        if isinstance(exc, Overloaded):
+            metrics.overloaded.inc()
+        return unavailable_response(exc)
+    if isinstance(exc, WorldgenError):
+        return worldgen_error_response(exc)
+    assert isinstance(exc, BuildFailed)
+    return build_failed_response(exc)
 
 
 class DirectChunks:
@@ -160,8 +171,8 @@ class DirectChunks:
       it); the protocol puts the mark in ``scope[ADMITTED_KEY]`` (see ChunkService.let_through);
     * a :data:`Reply`: the whole answer now: a cached chunk (200), ``304``, or the early 503 of
       a miss the full queue would refuse;
-    * a coroutine or a task whose result is the :data:`Reply`: a miss being built in the pool (its
-      build is queued at once), or a compressed variant being made.
+    * a task whose result is the :data:`Reply`: a miss being built in the pool (its build is
+      queued at once), or a compressed variant being made.
 
     Through the ASGI stack every request paid a request cycle, a scope, eight middleware layers
     and two send events, and on 2 cores the event loop's time is taken from the pool workers
@@ -189,7 +200,7 @@ class DirectChunks:
 
     def __call__(
         self, method: bytes, url: bytes, headers: list[tuple[bytes, bytes]]
-    ) -> Reply | Coroutine[Any, Any, Reply] | asyncio.Task[Reply] | int | None:
+    ) -> Reply | asyncio.Task[Reply] | int | None:
         svc = self._found
         if svc is None:
             svc = self._found = self._service()
@@ -230,13 +241,17 @@ class DirectChunks:
             data = body.data if encoding == "identity" else svc.cache.get_variant(etag, encoding)
             if data is not None:
                 return self._done(route, start, self._ok(kind, tag, encoding, data))
-            return self._encode(kind, tag, encoding, body, start)
+            return svc.loop.create_task(self._encode(svc, kind, tag, encoding, body, start))
         _, seed, coord, opts, padding, _ = target
         try:
             # Queued (or joined) now, not when a task first runs: the pool counts it at once.
-            building = svc.start_mesh(seed, coord, opts) if kind == "mesh" else svc.start_voxels(seed, coord, padding)
+            building = (
+                svc.start_mesh(seed, coord, opts, etag)
+                if kind == "mesh"
+                else svc.start_voxels(seed, coord, padding, etag)
+            )
         except ServiceUnavailable as exc:
-            return self._unavailable(route, start, exc)
+            return self._reply_failure(route, start, exc)
         started: list[bool] = []
         task = svc.loop.create_task(self._build(svc, building, started, target, tag, encoding, start))
         if building is not None:
@@ -259,16 +274,14 @@ class DirectChunks:
         m.child(m.request_seconds, "GET", route, _STATUS[reply[0]]).observe(time.perf_counter() - start)
         return reply
 
-    async def _encode(self, kind: str, tag: str, encoding: Encoding, body: Body, start: float) -> Reply:
-        svc = self._found
-        assert svc is not None
+    async def _encode(
+        self, svc: ChunkService, kind: str, tag: str, encoding: Encoding, body: Body, start: float
+    ) -> Reply:
         data = await svc.encoded(body, encoding)
         return self._done(_MEDIA[kind][1], start, self._ok(kind, tag, encoding, data))
 
-    def _unavailable(self, route: str, start: float, exc: ServiceUnavailable) -> Reply:
-        if isinstance(exc, Overloaded):
-            self._metrics.overloaded.inc()
-        return self._done(route, start, _app_reply(unavailable_response(exc)))
+    def _reply_failure(self, route: str, start: float, exc: Exception) -> Reply:
+        return self._done(route, start, _as_reply(_failure_response(exc, self._metrics)))
 
     async def _build(
         self,
@@ -288,12 +301,8 @@ class DirectChunks:
                 body = await svc.finish(building)
             else:  # a shared cache: looked up there first, by the usual path
                 body = await (svc.mesh(seed, coord, opts) if kind == "mesh" else svc.voxels(seed, coord, padding))
-        except ServiceUnavailable as exc:
-            return self._unavailable(route, start, exc)
-        except WorldgenError as exc:
-            return self._done(route, start, _app_reply(worldgen_error_response(exc)))
-        except BuildFailed as exc:
-            return self._done(route, start, _app_reply(build_failed_response(exc)))
+        except (ServiceUnavailable, WorldgenError, BuildFailed) as exc:
+            return self._reply_failure(route, start, exc)
         data = await svc.encoded(body, encoding)
         return self._done(route, start, self._ok(kind, tag, encoding, data))
 
@@ -358,16 +367,8 @@ class ChunkFastPath:
             return True
         try:
             body = await (service.mesh(seed, coord, opts) if kind == "mesh" else service.voxels(seed, coord, padding))
-        except ServiceUnavailable as exc:
-            if isinstance(exc, Overloaded):
-                self._metrics.overloaded.inc()
-            await unavailable_response(exc)(scope, receive, send)
-            return True
-        except WorldgenError as exc:  # answered here: falling through would build the chunk again
-            await worldgen_error_response(exc)(scope, receive, send)
-            return True
-        except BuildFailed as exc:
-            await build_failed_response(exc)(scope, receive, send)
+        except (ServiceUnavailable, WorldgenError, BuildFailed) as exc:
+            await _failure_response(exc, self._metrics)(scope, receive, send)
             return True
         data = await service.encoded(body, encoding)
         self._metrics.fast_responses.inc()

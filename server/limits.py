@@ -62,8 +62,8 @@ class HttpLimits:
     write_stall_timeout: float = 30.0
     direct: Callable[[bytes, bytes, list[tuple[bytes, bytes]]], Any] | None = None
     """Called with (method, request target, headers) once a head is complete, between requests:
-    a reply ``(status, header lines, body)`` to write at once, a coroutine or a task for the reply,
-    an int to let the request through to the app with ``scope[ADMITTED_KEY]`` set to it, or None (see
+    a reply ``(status, header lines, body)`` to write at once, a task whose result is the reply, an
+    int to let the request through to the app with ``scope[ADMITTED_KEY]`` set to it, or None (see
     :class:`server.fastpath.DirectChunks`)."""
 
 
@@ -255,8 +255,9 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         # uvicorn disarms it only when data arrives, and it must not run during this request.
         self._unset_keepalive_if_required()
         if self.transport.is_closing():
-            # A direct reply just before it closed the connection (connection: close, HTTP/1.0, a
-            # 500): drop the rest of what was read, as uvicorn never starts a request then.
+            # A direct reply just before closed the connection (the 500 of a failing hook; llhttp
+            # itself stops after connection: close): drop the rest of what was read, as uvicorn
+            # never starts a request then.
             self._refused = True
             return
         direct = limits.direct
@@ -270,7 +271,6 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             and not self.pipeline
             and (self.cycle is None or self.cycle.response_complete)
             and not self.flow.write_paused
-            and not self.transport.is_closing()
             and not self.parser.should_upgrade()  # a WebSocket never reaches the fast path's count
         ):
             try:
@@ -318,11 +318,10 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             self.transport.close()
         self.on_response_complete()  # counts the request; then the keep-alive timer or the next request
 
-    def _start_pending(self, reply: Any, keep_alive: bool) -> None:
+    def _start_pending(self, task: asyncio.Task[Any], keep_alive: bool) -> None:
         pending = _PendingReply(keep_alive)
         self.cycle = pending  # type: ignore[assignment]  # a stand-in: see _PendingReply
         self._pending = pending
-        task: asyncio.Task[Any] = reply if isinstance(reply, asyncio.Task) else self.loop.create_task(reply)
         pending.task = task
         self.tasks.add(task)  # a graceful shutdown waits for it, as for the app's requests
         task.add_done_callback(self._pending_done)
@@ -335,15 +334,13 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         self._pending = None
         pending.response_complete = True
         exc = None if task.cancelled() else task.exception()  # retrieved in every case
-        if exc is not None and (pending.disconnected or self.transport.is_closing()):
-            self.logger.error("Exception in a direct reply (the client had gone)", exc_info=exc)
+        if exc is not None:  # a bug, logged even when the client has gone
+            self.logger.error("Exception in a direct reply", exc_info=exc)
         if pending.disconnected or self.transport.is_closing():
             return
         if task.cancelled() or exc is not None:
             # Cancelled with the client still there (the pool closing, a shutdown timeout), or a
             # bug: answer 500 and close, as uvicorn does for the app.
-            if exc is not None:
-                self.logger.error("Exception in a direct reply", exc_info=exc)
             self._write_reply(_INTERNAL_ERROR, False)
             return
         self._write_reply(task.result(), pending.keep_alive)

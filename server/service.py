@@ -218,17 +218,16 @@ class ChunkService:
         return body
 
     # -- a miss started synchronously (server.fastpath.DirectChunks) ---------------------------
-    def start_mesh(self, seed: int, coord: ChunkCoord, opts: MeshOptions) -> Building | None:
-        """The synchronous part of :meth:`mesh` for a chunk known not to be cached here: its build
-        is queued (or joined) now; await :meth:`finish` for the body. Raises :class:`Overloaded`
-        at once when the queue is full. None with a shared cache (a miss here is looked up there
+    def start_mesh(self, seed: int, coord: ChunkCoord, opts: MeshOptions, etag: str) -> Building | None:
+        """The synchronous part of :meth:`mesh` for a chunk known not to be cached here (``etag``:
+        its :meth:`mesh_etag`, which the caller has already computed to look it up): its build is
+        queued (or joined) now; await :meth:`finish` for the body. Raises :class:`Overloaded` at
+        once when the queue is full. None with a shared cache (a miss here is looked up there
         first: use :meth:`mesh`)."""
-        etag = self.mesh_etag(seed, coord, opts)
         return self._start("mesh", etag, worker.build_mesh, seed, tuple(coord), opts.layout, opts.ao, opts.mesher)
 
-    def start_voxels(self, seed: int, coord: ChunkCoord, padding: int) -> Building | None:
-        """:meth:`start_mesh` for :meth:`voxels`."""
-        etag = self.voxels_etag(seed, coord, padding)
+    def start_voxels(self, seed: int, coord: ChunkCoord, padding: int, etag: str) -> Building | None:
+        """:meth:`start_mesh` for :meth:`voxels` (``etag``: its :meth:`voxels_etag`)."""
         return self._start("voxels", etag, worker.build_voxels, seed, tuple(coord), padding)
 
     def _start(self, kind: str, etag: str, fn: Any, *args: Any) -> Building | None:

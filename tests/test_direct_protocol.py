@@ -43,9 +43,9 @@ class Script:
         if path == "/empty":
             return 304, b"etag: \"x\"\r\n", b""
         if path == "/later":
-            return self._later(query.get("n", ""), float(query.get("d", "0.2")))
+            return asyncio.get_running_loop().create_task(self._later(query.get("n", ""), float(query.get("d", "0.2"))))
         if path == "/boom":
-            return self._boom()
+            return asyncio.get_running_loop().create_task(self._boom())
         if path == "/mark":
             return 2
         if path == "/raise":

@@ -163,14 +163,14 @@ class ChunkService:
         etag = self.map_etag(seed, x0, z0, width, height, scale)
         return await self._get("map", etag, worker.build_map, seed, x0, z0, width, height, scale)
 
-    # -- early shedding (server.fastpath.DirectChunks) ---------------------------------------------
-    # The HTTP protocol decides as each request head arrives, but the requests it lets through
-    # reach the service only when their tasks run, after the rest of the loop iteration: in a
-    # burst of thousands it would let them all through (and the app would refuse most of them, at
-    # full cost). So the chunk requests let through are counted until they arrive (``arriving``),
-    # and among them those that may queue a job (``admitted``: misses, and any not looked at).
-    # Counts not refreshed for half a second are dropped (requests that never arrived, e.g. their
-    # clients left).
+    # -- early shedding (server.fastpath.DirectChunks) -----------------------------------------
+    # The HTTP protocol decides as each request head arrives, but the requests it lets through to
+    # the app (direct replies off, or ones it could not parse) reach the service only when their
+    # tasks run, after the rest of the loop iteration: in a burst of thousands it would let them
+    # all through (and the app would refuse most of them, at full cost). So the chunk requests let
+    # through are counted until they arrive (``arriving``), and among them those that may queue a
+    # job (``admitted``: misses, and any not looked at). Counts not refreshed for half a second are
+    # dropped (requests that never arrived, e.g. their clients left).
     def pressure(self) -> int:
         """Jobs running and queued, plus chunk requests on their way: worth a closer look when high."""
         # time.monotonic, not the loop's clock: asyncio.get_running_loop() costs a getpid() syscall.
@@ -189,8 +189,8 @@ class ChunkService:
     def let_through(self, etag: str | None) -> int:
         """Count a request the protocol lets through; returns its mark for the scope: 1 if it is
         known not to queue a job (cached or in flight), else 2 (a miss, or not looked at: ``etag``
-        None, counted as one so that a burst's first requests, let through unparsed while there
-        was room, are not forgotten once the queue fills)."""
+        None for a request the fast path could not parse, counted as a possible miss so that it
+        is not forgotten once the queue fills)."""
         self._arriving += 1
         self._arriving_at = time.monotonic()
         if etag is not None and not self._would_queue(etag):

@@ -36,6 +36,8 @@ DOCKER = "/usr/bin/docker"  # Debian's client (BuildKit); the engine is Debian's
 CACHE = Path(os.environ.get("WORLDGEN_DOCKER_CACHE", Path.home() / ".cache/voxel-worldgen/docker"))
 BASE_IMAGE = "localhost/debian:bookworm"
 MESH = "/v1/worlds/hello/chunks/{}/{}/{}/mesh"
+# how long each nginx worker caches its lookup of the replicas (`resolver ... valid=Ns`)
+NGINX_DNS_VALID = float(re.search(r"resolver \S+ valid=(\d+)s", (ROOT / "docker/nginx.conf").read_text()).group(1))  # type: ignore[union-attr]
 
 
 def _why_not() -> str | None:
@@ -343,6 +345,24 @@ class Swarm:
     name: str
     url: str
 
+    def routable(self, replicas: int = 2, timeout: float = 60.0) -> None:
+        """Wait until every nginx worker can route to ``replicas`` tasks.
+
+        nginx caches its lookup of tasks.worldgen for ``valid=5s`` (docker/nginx.conf), one cache
+        per worker process. A task that started within the last 5 s may not be known yet, and if
+        the only task nginx knows is then killed, requests get 504 until the next lookup (the cause
+        of this test's earlier flakes). So: wait until Docker's DNS lists them all, then out-wait
+        nginx's cache."""
+        nginx = self.engine.docker("ps", "-q", "--filter", f"name={self.name}_nginx").split()[0]
+        deadline = time.monotonic() + timeout
+        while True:
+            out = self.engine.docker("exec", nginx, "getent", "ahostsv4", "tasks.worldgen", check=False)
+            if len({line.split()[0] for line in out.splitlines() if line.strip()}) >= replicas:
+                break
+            assert time.monotonic() < deadline, f"Docker's DNS did not list {replicas} tasks: {out!r}"
+            time.sleep(0.5)
+        time.sleep(NGINX_DNS_VALID + 1)
+
     def running(self) -> list[str]:
         out = self.engine.docker(
             "service", "ps", f"{self.name}_worldgen", "--filter", "desired-state=running",
@@ -367,6 +387,7 @@ def swarm(images: Engine) -> Iterator[Swarm]:
         while len(s.running()) < 2:
             assert time.monotonic() < deadline, "swarm did not run 2 replicas"
             time.sleep(0.5)
+        s.routable(2)
         eng.timings["swarm up to ready"] = time.monotonic() - start
         yield s
     finally:
@@ -388,6 +409,7 @@ def test_swarm_serves_byte_identical_chunks_from_two_replicas(swarm: Swarm, worl
 
 def test_swarm_replaces_a_killed_task_and_no_request_fails(swarm: Swarm, world: World) -> None:
     eng = swarm.engine
+    swarm.routable(2)  # the property under test needs a second task nginx knows of
     before = set(swarm.running())
     victim = eng.docker("ps", "-q", "--filter", f"name={swarm.name}_worldgen").split()[0]
     eng.docker("kill", victim)

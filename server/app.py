@@ -6,6 +6,7 @@ Nothing is created at import time; the pool starts in the lifespan (warming in t
 
 from __future__ import annotations
 
+import asyncio
 import gc
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -13,6 +14,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
+from . import heap
 from .cache import ResponseCache
 from .errors import install_error_handlers
 from .fastpath import ChunkFastPath
@@ -37,6 +39,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings if settings is not None else Settings()
     metrics = Metrics()
     shared_metrics = SharedCacheMetrics(metrics.registry) if settings.redis_url else None
+
+    def _count_trim(seconds: float) -> None:
+        metrics.heap_trims.inc()
+        metrics.heap_trim_seconds.inc(seconds)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -80,6 +86,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # all, ~30 ms of stalled event loop each, and a share of every request's CPU under load.
         gc.collect()
         gc.freeze()
+        trimmer = (
+            asyncio.create_task(
+                heap.trim_after_churn(
+                    lambda: cache.stored_bytes,
+                    settings.heap_trim_bytes,
+                    settings.heap_trim_interval,
+                    on_trim=_count_trim,
+                )
+            )
+            if settings.heap_trim_bytes and heap.available()
+            else None
+        )
         app.state.pool = pool
         app.state.cache = cache
         app.state.chunks = service
@@ -87,6 +105,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            if trimmer is not None:
+                trimmer.cancel()
             await pool.close()
             gc.unfreeze()  # an embedding process (tests) may create and drop many apps
             if shared is not None:

@@ -28,6 +28,8 @@ class ResponseCache:
         self._sizes: dict[str, int] = {}
         self._variants: dict[str, dict[Encoding, bytes]] = {}
         self._bytes = 0
+        self.stored_bytes = 0
+        """Running total of the bytes stored, evicted or not (server/heap.py trims the heap after churn)."""
 
     def __len__(self) -> int:
         return len(self._entries)
@@ -56,6 +58,7 @@ class ResponseCache:
         self._entries[body.etag] = body
         self._sizes[body.etag] = size
         self._bytes += size
+        self.stored_bytes += size
         self._evict()
 
     def get_variant(self, etag: str, encoding: Encoding) -> bytes | None:
@@ -72,6 +75,7 @@ class ResponseCache:
         variants[encoding] = data
         self._sizes[etag] += extra
         self._bytes += extra
+        self.stored_bytes += extra
         self._entries.move_to_end(etag)
         self._evict()
 

@@ -49,6 +49,12 @@ class Metrics:
             registry=r,
         )
         self.cache_bytes = Gauge("worldgen_cache_bytes", "Bytes held by the response cache", registry=r)
+        self.heap_trims = Counter(
+            "worldgen_heap_trims", "malloc_trim runs after cache churn (server/heap.py)", registry=r
+        )
+        self.heap_trim_seconds = Counter(
+            "worldgen_heap_trim_seconds", "Seconds spent in malloc_trim (in a thread, off the event loop)", registry=r
+        )
         self.bytes_served = Counter(
             "worldgen_bytes_served", "Body bytes sent, by content coding", ["encoding"], registry=r
         )

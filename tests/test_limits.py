@@ -35,6 +35,8 @@ def srv() -> Iterator[RunningServer]:
         keep_alive_timeout=KEEP_ALIVE,
         stream_send_timeout=STALL,
         cache_bytes=CACHE_BYTES,
+        heap_trim_bytes=CACHE_BYTES,
+        heap_trim_interval=0.05,
         max_radius=32,
         stream_max_chunks=500,
     ) as running:
@@ -211,6 +213,12 @@ def test_the_response_cache_stays_within_its_byte_budget(srv: RunningServer) -> 
     assert total > 2 * CACHE_BYTES  # more was served than fits: the cache evicted
     cache = srv.app.state.cache
     assert 0 < cache.nbytes <= CACHE_BYTES
+    # the churn (more than heap_trim_bytes stored) gave the free heap pages back (server/heap.py)
+    deadline = time.monotonic() + 5
+    while metric(srv.url, "worldgen_heap_trims_total") < 1:
+        assert time.monotonic() < deadline, "no malloc_trim after the cache churned"
+        time.sleep(0.05)
+    assert metric(srv.url, "worldgen_heap_trim_seconds_total") > 0
 
 
 def test_a_region_larger_than_stream_max_chunks_is_refused(srv: RunningServer) -> None:

@@ -7,6 +7,7 @@ Nothing is created at import time; the pool starts in the lifespan (warming in t
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import gc
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -107,6 +108,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             if trimmer is not None:
                 trimmer.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await trimmer
             await pool.close()
             gc.unfreeze()  # an embedding process (tests) may create and drop many apps
             if shared is not None:

@@ -53,7 +53,7 @@ class Metrics:
             "worldgen_heap_trims", "malloc_trim runs after cache churn (server/heap.py)", registry=r
         )
         self.heap_trim_seconds = Counter(
-            "worldgen_heap_trim_seconds", "Seconds spent in malloc_trim (in a thread, off the event loop)", registry=r
+            "worldgen_heap_trim_seconds", "Seconds spent in malloc_trim (in a thread)", registry=r
         )
         self.bytes_served = Counter(
             "worldgen_bytes_served", "Body bytes sent, by content coding", ["encoding"], registry=r

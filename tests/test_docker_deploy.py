@@ -36,8 +36,14 @@ DOCKER = "/usr/bin/docker"  # Debian's client (BuildKit); the engine is Debian's
 CACHE = Path(os.environ.get("WORLDGEN_DOCKER_CACHE", Path.home() / ".cache/voxel-worldgen/docker"))
 BASE_IMAGE = "localhost/debian:bookworm"
 MESH = "/v1/worlds/hello/chunks/{}/{}/{}/mesh"
-# how long each nginx worker caches its lookup of the replicas (`resolver ... valid=Ns`)
-NGINX_DNS_VALID = float(re.search(r"resolver \S+ valid=(\d+)s", (ROOT / "docker/nginx.conf").read_text()).group(1))  # type: ignore[union-attr]
+
+
+def nginx_dns_valid() -> float:
+    """Seconds each nginx worker caches its lookup of the replicas (`resolver ... valid=N`)."""
+    text = (ROOT / "docker/nginx.conf").read_text()
+    m = re.search(r"^\s*resolver\s[^;]*\bvalid=(\d+)(ms|s|m|h)?", text, re.M)
+    assert m, "docker/nginx.conf has no resolver ... valid="
+    return int(m.group(1)) * {"ms": 0.001, "s": 1, None: 1, "m": 60, "h": 3600}[m.group(2)]
 
 
 def _why_not() -> str | None:
@@ -353,15 +359,21 @@ class Swarm:
         the only task nginx knows is then killed, requests get 504 until the next lookup (the cause
         of this test's earlier flakes). So: wait until Docker's DNS lists them all, then out-wait
         nginx's cache."""
-        nginx = self.engine.docker("ps", "-q", "--filter", f"name={self.name}_nginx").split()[0]
+        eng = self.engine
+        nginx = eng.docker("ps", "-q", "--filter", f"name={self.name}_nginx").split()[0]
         deadline = time.monotonic() + timeout
         while True:
-            out = self.engine.docker("exec", nginx, "getent", "ahostsv4", "tasks.worldgen", check=False)
-            if len({line.split()[0] for line in out.splitlines() if line.strip()}) >= replicas:
+            out = eng.docker("exec", nginx, "getent", "ahostsv4", "tasks.worldgen", check=False)
+            listed = {line.split()[0] for line in out.splitlines() if line.strip()}
+            tasks = eng.docker("ps", "-q", "--filter", f"name={self.name}_worldgen").split()
+            fmt = "{{range .NetworkSettings.Networks}}{{.IPAddress}} {{end}}"
+            running = set(eng.docker("inspect", "-f", fmt, *tasks).split()) if tasks else set()
+            # every address listed is a running task (none dying), and there are enough of them
+            if len(listed) >= replicas and listed <= running:
                 break
-            assert time.monotonic() < deadline, f"Docker's DNS did not list {replicas} tasks: {out!r}"
+            assert time.monotonic() < deadline, f"Docker's DNS lists {listed}, running tasks {running}"
             time.sleep(0.5)
-        time.sleep(NGINX_DNS_VALID + 1)
+        time.sleep(nginx_dns_valid() + 1)
 
     def running(self) -> list[str]:
         out = self.engine.docker(

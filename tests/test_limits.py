@@ -214,6 +214,10 @@ def test_the_response_cache_stays_within_its_byte_budget(srv: RunningServer) -> 
     cache = srv.app.state.cache
     assert 0 < cache.nbytes <= CACHE_BYTES
     # the churn (more than heap_trim_bytes stored) gave the free heap pages back (server/heap.py)
+    from server import heap
+
+    if not heap.available():
+        return  # no malloc_trim in this C library: the server runs no trimmer
     deadline = time.monotonic() + 5
     while metric(srv.url, "worldgen_heap_trims_total") < 1:
         assert time.monotonic() < deadline, "no malloc_trim after the cache churned"

@@ -282,6 +282,7 @@ class RawPool:
             job_timeout=300.0,
             nice=settings.worker_nice,
             prefetch=settings.worker_prefetch,
+            backlog_jobs=settings.worker_backlog_jobs,
         )
         self.loop.run_until_complete(self._start())
 

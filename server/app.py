@@ -57,6 +57,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             on_restart=metrics.worker_restarts.inc,
             nice=settings.worker_nice,
             prefetch=settings.worker_prefetch,
+            backlog_jobs=settings.worker_backlog_jobs,
         )
         cache = ResponseCache(settings.cache_bytes)
         shared = (

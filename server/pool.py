@@ -17,7 +17,11 @@ is enlarged to 1 MiB, so a 50-200 KiB result arrives whole, with one wakeup, and
 buffer kept per worker (no allocation per read; the result's bytes are copied once, out of it).
 
 Each worker holds at most ``1 + prefetch`` jobs: the one it runs and the next, so it never idles
-waiting for a busy event loop. A job still in our queue is withdrawn when its last waiter is
+waiting for a busy event loop. With a backlog (more than 4 jobs a worker waiting here) it may hold
+``backlog_jobs`` (8): under a flood one event-loop iteration can outlast several builds, and a
+worker that holds only the next job waits idle for the loop to come back (at 4x overload 0.2-0.5
+of a core sat idle while jobs queued, and the served rate fell to tens a second for seconds at a
+time: benchmarks/LOAD.md). The backlog waits either way. A job still in our queue is withdrawn when its last waiter is
 cancelled (client gone, stream moved on); one handed to a worker is finished.
 
 A worker that dies (segfault, OOM kill) is replaced and the restart counted; the job it was running
@@ -62,6 +66,8 @@ _READ_BYTES = 1 << 20
 """Initial size of each worker's read buffer (it grows for a larger message)."""
 _READ_BYTES_KEPT = 8 << 20
 """A buffer that grew beyond this (a large map) is given back once it is empty."""
+_DEEP_AFTER = 4
+"""Jobs per worker waiting in our queue beyond which a worker may hold ``backlog_jobs``."""
 
 
 @dataclass(eq=False)
@@ -121,6 +127,7 @@ class WorkerPool:
         start_method: str = "spawn",
         on_restart: Callable[[], None] | None = None,
         prefetch: int = 1,
+        backlog_jobs: int = 8,
         nice: int = 0,
         target: Callable[..., None] = worker.serve,
     ) -> None:
@@ -129,6 +136,8 @@ class WorkerPool:
         self.workers = workers
         self.per_worker = 1 + prefetch
         self.slots = workers * self.per_worker
+        self._deep_per_worker = max(self.per_worker, backlog_jobs)
+        self._deep_after = _DEEP_AFTER * workers
         self.queue_limit = queue_limit
         self.job_timeout = job_timeout
         self.restarts = 0
@@ -314,7 +323,12 @@ class WorkerPool:
 
     def _pump(self) -> None:
         while self._pending:
-            free = [w for w in self._workers if w.ready and not w.dead and len(w.jobs) < self.per_worker]
+            # With a backlog, a worker is given more jobs at once: under a flood one event-loop
+            # iteration can outlast several builds, and a worker holding only the next job would
+            # wait idle for it (measured at 4x: ~0.2 of a core idle while jobs queued). The
+            # backlog waits either way, so handing it out earlier delays nothing.
+            limit = self.per_worker if len(self._pending) <= self._deep_after else self._deep_per_worker
+            free = [w for w in self._workers if w.ready and not w.dead and len(w.jobs) < limit]
             if not free:
                 return
             w = min(free, key=lambda x: len(x.jobs))

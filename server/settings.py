@@ -75,6 +75,11 @@ class Settings(BaseSettings):
         description="Jobs each worker holds beyond the one it runs, so it need not wait for a busy event loop "
         "between builds (jobs handed out cannot be withdrawn when their clients leave)",
     )
+    worker_backlog_jobs: int = Field(
+        default=8, ge=1, le=64,
+        description="Jobs each worker may hold while more than 4 per worker wait in the queue: under a flood one "
+        "event-loop iteration outlasts several builds (jobs handed out cannot be withdrawn when their clients leave)",
+    )
     numba_cache_dir: str | None = Field(
         default=None, description="NUMBA_CACHE_DIR for the workers (default: inherit the environment)"
     )

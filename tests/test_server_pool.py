@@ -257,3 +257,33 @@ def test_a_job_released_before_anyone_waited_leaves_the_queue(h: Harness) -> Non
         await asyncio.gather(*busy)
 
     h.run(go())
+
+
+def test_a_backlog_is_handed_out_deeper() -> None:
+    """Normally a worker holds the job it runs and the next; with more than 4 jobs a worker waiting
+    in the pool's queue it may hold 8 (a busy event loop would otherwise leave it idle between
+    jobs). The queue limit still bounds the whole."""
+
+    async def go() -> None:
+        pool = WorkerPool(1, queue_limit=20, job_timeout=30.0)
+        await pool.start()
+        try:
+            while not pool.ready:
+                await asyncio.sleep(0.05)
+            w = pool._workers[0]
+            few = [asyncio.ensure_future(pool.run(("few", i), worker.sleep_job, 0.3)) for i in range(5)]
+            await asyncio.sleep(0.05)
+            assert (len(w.jobs), pool.queue_depth()) == (2, 3)  # a backlog of 3 <= 4: not deeper
+            more = [asyncio.ensure_future(pool.run(("more", i), worker.sleep_job, 0.01)) for i in range(12)]
+            await asyncio.sleep(0.05)
+            # 15 waiting > 4: the worker is handed up to 8, the rest stay queued.
+            assert (len(w.jobs), pool.queue_depth()) == (8, 9)
+            with pytest.raises(Overloaded):
+                await asyncio.gather(*(pool.run(("over", i), worker.sleep_job, 0.01) for i in range(20)))
+            assert pool.running() + pool.queue_depth() <= pool.capacity
+            for f in few + more:
+                f.cancel()
+        finally:
+            await pool.close()
+
+    asyncio.run(go())

@@ -21,8 +21,9 @@ waiting for a busy event loop. With a backlog (more than 4 jobs a worker waiting
 ``backlog_jobs`` (8): under a flood one event-loop iteration can outlast several builds, and a
 worker that holds only the next job waits idle for the loop to come back (at 4x overload 0.2-0.5
 of a core sat idle while jobs queued, and the served rate fell to tens a second for seconds at a
-time: benchmarks/LOAD.md). The backlog waits either way. A job still in our queue is withdrawn when its last waiter is
-cancelled (client gone, stream moved on); one handed to a worker is finished.
+time: benchmarks/LOAD.md). The backlog waits either way. A job still in our queue is withdrawn
+when its last waiter is cancelled (client gone, stream moved on); one handed to a worker is
+finished.
 
 A worker that dies (segfault, OOM kill) is replaced and the restart counted; the job it was running
 is retried once (a job that kills its worker twice fails with :class:`WorkerCrashed`) and the jobs
@@ -323,9 +324,7 @@ class WorkerPool:
 
     def _pump(self) -> None:
         while self._pending:
-            # With a backlog, a worker is given more jobs at once: under a flood one event-loop
-            # iteration can outlast several builds, and a worker holding only the next job would
-            # wait idle for it (measured at 4x: ~0.2 of a core idle while jobs queued). The
+            # With a backlog, a worker is given more jobs at once (see the module docstring): the
             # backlog waits either way, so handing it out earlier delays nothing.
             limit = self.per_worker if len(self._pending) <= self._deep_after else self._deep_per_worker
             free = [w for w in self._workers if w.ready and not w.dead and len(w.jobs) < limit]

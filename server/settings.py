@@ -94,7 +94,9 @@ class Settings(BaseSettings):
         description="Return free heap pages to the OS (malloc_trim, in a thread) once this many bytes have been "
         "stored in the cache since the last time; 0: never (server/heap.py)",
     )
-    heap_trim_interval: float = Field(default=5.0, gt=0, description="Seconds between checks of that")
+    heap_trim_interval: float = Field(
+        default=5.0, gt=0, description="Seconds between checks of heap_trim_bytes (at most one trim each)"
+    )
     # 1, as nginx: 3.4x faster than 6 on a mesh (0.7 vs 2.4 ms for 47 KB) for 3.5% more bytes.
     gzip_level: int = Field(default=1, ge=1, le=9)
     zstd_level: int = Field(default=3, ge=1, le=22)

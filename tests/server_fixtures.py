@@ -9,14 +9,18 @@ Use in a test module::
         r = httpx.get(server.url + "/v1/info")
 
 ``start_server(**settings)`` starts an extra server with other settings (for overload tests);
-stop it with ``.stop()`` (or use it as a context manager).
+stop it with ``.stop()`` (or use it as a context manager). ``ready_pool(...)`` is a real
+WorkerPool of its own, started and warmed, closed on exit (``async with``).
 """
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import socket
 import threading
 import time
+from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,9 +29,23 @@ import pytest
 import uvicorn
 
 from server.cli import uvicorn_config
+from server.pool import WorkerPool
 from server.settings import Settings
 
-__all__ = ["RunningServer", "free_port", "server", "start_server"]
+__all__ = ["RunningServer", "free_port", "ready_pool", "server", "start_server"]
+
+@contextlib.asynccontextmanager
+async def ready_pool(workers: int, **kwargs: Any) -> AsyncIterator[WorkerPool]:
+    """A started WorkerPool whose workers have all warmed up; closed on exit."""
+    pool = WorkerPool(workers, **kwargs)
+    await pool.start()
+    try:
+        while not pool.ready:
+            await asyncio.sleep(0.05)
+        yield pool
+    finally:
+        await pool.close()
+
 
 DEFAULT_SETTINGS: dict[str, Any] = {
     "workers": 2,

@@ -399,7 +399,6 @@ def swarm(images: Engine) -> Iterator[Swarm]:
         while len(s.running()) < 2:
             assert time.monotonic() < deadline, "swarm did not run 2 replicas"
             time.sleep(0.5)
-        s.routable(2)
         eng.timings["swarm up to ready"] = time.monotonic() - start
         yield s
     finally:

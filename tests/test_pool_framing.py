@@ -6,8 +6,9 @@ from __future__ import annotations
 import asyncio
 import random
 
+from server_fixtures import ready_pool
+
 from server import worker
-from server.pool import WorkerPool
 
 MIB = 1 << 20
 
@@ -18,11 +19,7 @@ def test_results_of_every_size_arrive_intact() -> None:
     sizes += [rng.choice([rng.randrange(0, 300_000), rng.randrange(0, 2 * MIB)]) for _ in range(60)]
 
     async def go() -> None:
-        pool = WorkerPool(2, queue_limit=1000, job_timeout=120.0)
-        await pool.start()
-        try:
-            while not pool.ready:
-                await asyncio.sleep(0.05)
+        async with ready_pool(2, queue_limit=1000, job_timeout=120.0) as pool:
             results = await asyncio.gather(
                 *(pool.run(("bytes", i), worker.bytes_job, n, i) for i, n in enumerate(sizes))
             )
@@ -33,7 +30,5 @@ def test_results_of_every_size_arrive_intact() -> None:
             # and the pool still works afterwards (buffers shrunk back, nothing left over)
             data, _ = await pool.run("after", worker.bytes_job, 1000, 99)
             assert data == worker.pattern(1000, 99)
-        finally:
-            await pool.close()
 
     asyncio.run(go())

@@ -9,6 +9,7 @@ from collections.abc import Coroutine, Iterator
 from typing import Any, TypeVar
 
 import pytest
+from server_fixtures import ready_pool
 
 from server import worker
 from server.errors import BuildTimeout, Overloaded, WorkerCrashed
@@ -265,11 +266,7 @@ def test_a_backlog_is_handed_out_deeper() -> None:
     jobs). The queue limit still bounds the whole."""
 
     async def go() -> None:
-        pool = WorkerPool(1, queue_limit=20, job_timeout=30.0)
-        await pool.start()
-        try:
-            while not pool.ready:
-                await asyncio.sleep(0.05)
+        async with ready_pool(1, queue_limit=20, job_timeout=30.0) as pool:
             w = pool._workers[0]
             few = [asyncio.ensure_future(pool.run(("few", i), worker.sleep_job, 0.3)) for i in range(5)]
             await asyncio.sleep(0.05)
@@ -283,7 +280,5 @@ def test_a_backlog_is_handed_out_deeper() -> None:
             assert pool.running() + pool.queue_depth() <= pool.capacity
             for f in few + more:
                 f.cancel()
-        finally:
-            await pool.close()
 
     asyncio.run(go())

@@ -68,9 +68,11 @@ def test_uniform_chunks(block: int) -> None:
 
 
 def test_fast_and_checked_calls_agree() -> None:
-    """The one-expression check of the common call and the full checks (a non-contiguous array, an
-    int subclass coordinate) give the same bytes; the in-place payload equals the scratch-buffer one."""
-    from worldgen import wire
+    """The one-expression check of the common call and the full checks (a non-contiguous array, a
+    numpy integer ao, an int subclass coordinate) give the same bytes; so do the whole-payload kernel
+    of a culled compact mesh and the general encoder (taken for quads that are not the mesher's own
+    writable arrays)."""
+    from worldgen.meshing import ChunkMesh, SubMesh
 
     padded = runs_padded(np.random.default_rng(6), 12.0)
     data = encode_mesh(mesh_chunk(padded), (1, -2, 3))
@@ -80,9 +82,12 @@ def test_fast_and_checked_calls_agree() -> None:
     class Coord(int):
         pass
 
-    assert encode_mesh(mesh_chunk(strided, ao=4.0), (Coord(1), -2, 3)) == data  # type: ignore[arg-type]
+    assert encode_mesh(mesh_chunk(strided, ao=np.int64(4)), (Coord(1), -2, 3)) == data  # type: ignore[arg-type]
     mesh = mesh_chunk(padded)
-    head = (wire.GENERATOR_VERSION, 1, (-2) & 0xFFFFFFFF, 3, 4 << 8 | 8 << 24)
-    buf = wire._scratch(92 + 56 * mesh.quad_count)
-    size = wire._encode_unit(mesh.opaque.quads, mesh.cutout.quads, mesh.translucent.quads, buf, head)
-    assert wire._IN_PLACE and type(data) is bytes and buf[:size].tobytes() == data
+    frozen = []
+    for sub in mesh.passes:
+        quads = sub.quads.copy()
+        quads.setflags(write=False)
+        frozen.append(SubMesh(quads))
+    general = encode_mesh(ChunkMesh(*frozen, ao=mesh.ao, mesher=mesh.mesher), (1, -2, 3))
+    assert type(data) is bytes and general == data

@@ -9,6 +9,7 @@ import worldgen.meshing as meshing
 import worldgen.wire as wire
 from worldgen.errors import OptionError
 from worldgen.meshing import mesh_chunk
+from worldgen.options import check_ao, check_mesher
 
 GOOD = np.zeros((34, 34, 34), np.uint8)
 
@@ -21,16 +22,23 @@ GOOD = np.zeros((34, 34, 34), np.uint8)
         ({"ao": "4"}, "ao"),
         ({"mesher": "marching"}, "mesher"),
         ({"mesher": None}, "mesher"),
+        ({"ao": 4.0}, "ao"),
     ],
 )
 def test_bad_options_name_the_field(kwargs: dict[str, object], field: str) -> None:
+    """mesh_chunk refuses exactly what worldgen.options refuses, naming the same field."""
     with pytest.raises(OptionError) as e:
         mesh_chunk(GOOD, **kwargs)  # type: ignore[arg-type]
     assert e.value.field == field
-    options = {"ao": 4, "mesher": "culled", **kwargs}
+    check = {"ao": check_ao, "mesher": check_mesher}[field]
     with pytest.raises(OptionError) as e:
-        meshing.check_mesh_options(options["ao"], options["mesher"])
+        check(kwargs[field])
     assert e.value.field == field
+
+
+def test_numpy_integer_ao_is_accepted() -> None:
+    mesh = mesh_chunk(GOOD, ao=np.int64(3))  # type: ignore[arg-type]
+    assert mesh.ao == 3 and type(mesh.ao) is int
 
 
 @pytest.mark.parametrize(

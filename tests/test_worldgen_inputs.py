@@ -17,6 +17,12 @@ def test_public_names_are_pinned() -> None:
             "Block", "BlockInfo", "ChunkCoord", "ChunkMesh", "ColumnInfo", "CoordinateError", "DecodeError",
             "OptionError", "RenderClass", "SeedError", "World", "WorldgenError", "check_chunk_coord",
             "mesh_chunk", "seed_to_int", "warm_up",
+            # worldgen.options
+            "AO_LEVELS", "DEFAULT_AO", "DEFAULT_LAYOUT", "DEFAULT_MESHER", "DEFAULT_PADDING", "LAYOUTS",
+            "MESHERS", "PADDINGS", "AoLevels", "Layout", "MeshOptions", "Mesher", "check_ao", "check_layout",
+            "check_mesher", "check_padding", "parse_padding",
+            # worldgen.pipeline
+            "Timings", "VoxelSource", "mesh_payload", "voxels_payload",
         ]
     )
     for name in worldgen.__all__:

@@ -1,8 +1,9 @@
 """voxel-worldgen's pure generation library: (world seed, chunk coordinate) -> voxels -> meshes.
 
 Data flow: ``World(seed)`` -> climate fields -> height, biome -> padded chunk of block ids (34^3)
--> mesher (culling, ambient occlusion) -> wire-format bytes. This package never imports the web
-layer and never reads the environment: configuration arrives as arguments.
+-> mesher (culling, ambient occlusion) -> wire-format bytes (``worldgen.pipeline``). The chunk options
+(layout, ao, mesher, padding) are defined in ``worldgen.options``. This package never imports the
+web layer and never reads the environment: configuration arrives as arguments.
 """
 
 from __future__ import annotations
@@ -22,22 +23,51 @@ from .coords import (
 )
 from .errors import CoordinateError, DecodeError, OptionError, SeedError, WorldgenError
 from .meshing import ChunkMesh, mesh_chunk
+from .options import (
+    AO_LEVELS,
+    DEFAULT_AO,
+    DEFAULT_LAYOUT,
+    DEFAULT_MESHER,
+    DEFAULT_PADDING,
+    LAYOUTS,
+    MESHERS,
+    PADDINGS,
+    AoLevels,
+    Layout,
+    Mesher,
+    MeshOptions,
+    check_ao,
+    check_layout,
+    check_mesher,
+    check_padding,
+    parse_padding,
+)
+from .pipeline import Timings, VoxelSource, mesh_payload, voxels_payload
 from .seeds import seed_to_int
 from .version import GENERATOR_VERSION
 from .warmup import warm_up
 from .world import ColumnInfo, World
 
 __all__ = [
+    "AO_LEVELS",
     "BIOMES",
     "BLOCKS",
     "CHUNK_SIZE",
     "CHUNK_X_RANGE",
     "CHUNK_Y_RANGE",
     "CHUNK_Z_RANGE",
+    "DEFAULT_AO",
+    "DEFAULT_LAYOUT",
+    "DEFAULT_MESHER",
+    "DEFAULT_PADDING",
     "GENERATOR_VERSION",
+    "LAYOUTS",
+    "MESHERS",
     "PADDED_SIZE",
+    "PADDINGS",
     "VOXEL_XZ_LIMIT",
     "VOXEL_Y_RANGE",
+    "AoLevels",
     "Biome",
     "BiomeInfo",
     "Block",
@@ -47,13 +77,25 @@ __all__ = [
     "ColumnInfo",
     "CoordinateError",
     "DecodeError",
+    "Layout",
+    "MeshOptions",
+    "Mesher",
     "OptionError",
     "RenderClass",
     "SeedError",
+    "Timings",
+    "VoxelSource",
     "World",
     "WorldgenError",
+    "check_ao",
     "check_chunk_coord",
+    "check_layout",
+    "check_mesher",
+    "check_padding",
     "mesh_chunk",
+    "mesh_payload",
+    "parse_padding",
     "seed_to_int",
+    "voxels_payload",
     "warm_up",
 ]

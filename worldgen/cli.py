@@ -6,12 +6,18 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import TextIO
+from typing import Any, Protocol, TextIO
 
 from .errors import WorldgenError
 from .world import World
 
-__all__ = ["add_map_command", "main", "run_map"]
+__all__ = ["Subcommands", "add_map_command", "main", "run_map"]
+
+
+class Subcommands(Protocol):
+    """What ``argparse.ArgumentParser.add_subparsers()`` returns, as far as a command needs it."""
+
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser: ...
 
 
 class ProgressBar:
@@ -41,7 +47,7 @@ class ProgressBar:
         self.stream.flush()
 
 
-def add_map_command(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_map_command(sub: Subcommands) -> None:
     p = sub.add_parser("map", help="render a preview map (PNG) of a world region")
     p.add_argument("--seed", default="hello", help="world seed: a 64-bit integer or a text (default: hello)")
     p.add_argument("--x", type=int, default=None, help="world x of the map centre (default 0)")

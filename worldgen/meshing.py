@@ -66,26 +66,28 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 from numba import njit, types
-from numba.cpython.unsafe.numbers import trailing_zeros as _trailing_zeros
 from numba.extending import intrinsic
 
 from .blocks import RENDER_CLASSES
 from .coords import PADDED_SIZE
 from .errors import OptionError
+from .options import AO_LEVELS, DEFAULT_AO, DEFAULT_MESHER, MESHERS, AoLevels, Mesher, check_ao, check_mesher
 
 __all__ = [
-    "AO_MODES",
+    "CORNER_K0",
+    "CORNER_KU",
+    "CORNER_KV",
     "CORNER_UV",
     "FACE_NORMALS",
     "FACE_U",
     "FACE_V",
-    "MESHERS",
+    "FLIP_TABLE",
+    "PASSES",
     "QUAD_FIELDS",
     "ChunkMesh",
     "Face",
     "SubMesh",
     "ao_level",
-    "check_mesh_options",
     "corner_positions",
     "flip_table",
     "mesh_chunk",
@@ -105,8 +107,6 @@ class Face(IntEnum):
     NEG_Z = 5
 
 
-AO_MODES: Final = (4, 3)
-MESHERS: Final = ("culled", "greedy")
 PASSES: Final = ("opaque", "cutout", "translucent")
 QUAD_FIELDS: Final = ("x", "y", "z", "face", "block", "su", "sv", "ao_packed")
 
@@ -149,8 +149,9 @@ def flip_table() -> npt.NDArray[np.bool_]:
     return np.asarray(a[:, 0] + a[:, 2] <= a[:, 1] + a[:, 3])
 
 
-_FLIP: npt.NDArray[np.bool_] = flip_table()
-_FLIP.setflags(write=False)
+FLIP_TABLE: Final[npt.NDArray[np.bool_]] = flip_table()
+"""``flip_table()``, computed once: the mesher's quads and the wire encoder's triangles share it."""
+FLIP_TABLE.setflags(write=False)
 
 
 def _axis(vec: npt.NDArray[np.int8]) -> tuple[int, int]:
@@ -175,7 +176,12 @@ def _corner_tables() -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int32], npt.
     return k0, ku, kv
 
 
-_K0, _KU, _KV = _corner_tables()
+CORNER_K0, CORNER_KU, CORNER_KV = _corner_tables()
+"""``int32[face, corner, axis]``: corner ``c`` of a quad of face ``f`` at ``cell``, ``su x sv`` cells,
+is at ``cell + CORNER_K0[f, c] + CORNER_KU[f, c] * su + CORNER_KV[f, c] * sv``. The mesher's corner
+order and the wire encoder's vertices both come from these tables."""
+for _table in (CORNER_K0, CORNER_KU, CORNER_KV):
+    _table.setflags(write=False)
 
 
 def corner_positions(quads: npt.NDArray[np.uint8]) -> npt.NDArray[np.int32]:
@@ -183,7 +189,7 @@ def corner_positions(quads: npt.NDArray[np.uint8]) -> npt.NDArray[np.int32]:
     q = quads.astype(np.int32)
     f = q[:, 3]
     cell = q[:, None, 0:3]
-    return np.asarray(cell + _K0[f] + _KU[f] * q[:, 5, None, None] + _KV[f] * q[:, 6, None, None])
+    return np.asarray(cell + CORNER_K0[f] + CORNER_KU[f] * q[:, 5, None, None] + CORNER_KV[f] * q[:, 6, None, None])
 
 
 def _tangents(f: int) -> tuple[int, int]:
@@ -194,7 +200,7 @@ def _tangents(f: int) -> tuple[int, int]:
 
 
 def _ao_tables() -> npt.NDArray[np.uint8]:
-    """``lut[mode, face, ring]`` -> packed AO byte (mode 0: 4 levels, 1: 3 levels).
+    """``lut[mode, face, ring]`` -> packed AO byte, for ``ao = AO_LEVELS[mode]``.
 
     ``ring`` has bit ``3t + s`` set when the outward-layer voxel at offset ``(t - 1, s - 1)`` along the
     face's two tangent axes (increasing axis order) is opaque; bit 4 (the outward neighbour) is unused.
@@ -210,7 +216,7 @@ def _ao_tables() -> npt.NDArray[np.uint8]:
                 t, s = off.get(a, 0) + 1, off.get(b, 0) + 1
                 return (ring >> (3 * t + s)) & 1
 
-            for m, mode in enumerate(AO_MODES):
+            for m, mode in enumerate(AO_LEVELS):
                 levels = []
                 for uc, vc in CORNER_UV:
                     du = us * (1 if uc else -1)
@@ -224,9 +230,8 @@ def _ao_tables() -> npt.NDArray[np.uint8]:
 
 
 _AO_LUT = _ao_tables()
-_ctz: Any = _trailing_zeros  # an LLVM cttz intrinsic; Any because numba's typing of it confuses mypy
 _CLASSES = np.ascontiguousarray(RENDER_CLASSES)
-# An int64 table is measurably faster in the mask loop than the uint8 one (no widening per voxel).
+# An int64 table, so the mask loop needs no widening per voxel.
 # Per block: opaque at bit 0, non-air at bit 21, translucent at bit 42 (see the mask loop).
 _LANES = (
     (RENDER_CLASSES == 1).astype(np.int64)
@@ -240,9 +245,14 @@ _TGROUP = np.zeros(256, np.int64)
 _TGROUP[_TRANSLUCENT_IDS] = np.arange(1, _TRANSLUCENT_IDS.size + 1)
 
 
+# Bit counts as single LLVM intrinsics (one POPCNT / TZCNT instruction each), through numba's public
+# extension API: numba exposes no such functions itself. The two names are typed Any because mypy
+# reads an intrinsic's typing signature as its call signature.
+
+
 @intrinsic
 def _ctpop_intrinsic(typingctx, src):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
-    """Population count as one LLVM ctpop (a single instruction with POPCNT)."""
+    """The number of set bits of an integer (LLVM ctpop)."""
     if not isinstance(src, types.Integer):
         return None
 
@@ -252,7 +262,21 @@ def _ctpop_intrinsic(typingctx, src):  # type: ignore[no-untyped-def]  # pragma:
     return src(src), codegen
 
 
-_ctpop: Any = _ctpop_intrinsic  # Any for the same reason as ``_ctz``
+@intrinsic
+def _ctz_intrinsic(typingctx, src):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
+    """The number of trailing zero bits of an integer (LLVM cttz; the bit width for 0)."""
+    if not isinstance(src, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        # The flag is LLVM's is_zero_poison: false, so 0 gives the bit width, never an undefined value.
+        return builder.cttz(args[0], context.get_constant(types.boolean, False))
+
+    return src(src), codegen
+
+
+_ctpop: Any = _ctpop_intrinsic
+_ctz: Any = _ctz_intrinsic
 
 
 @njit(cache=True)
@@ -511,11 +535,11 @@ def _culled_kernel(vox, classes, lanes, tgroup, lut):  # type: ignore[no-untyped
 
 @njit(cache=True)
 def _culled(vox, mode):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
-    """``_culled_kernel`` with its tables as module constants (``mode`` 0: ao=4, 1: ao=3).
+    """``_culled_kernel`` with its tables as module constants (``ao = AO_LEVELS[mode]``).
 
-    Two arguments instead of five: each array argument costs the call ~0.3 us of type checks. A chunk
-    of one non-cutout block (sky, solid rock) shows no face: tested here, as 8-voxel words, because
-    the same test on the numpy side costs ~0.8 us a chunk (the first mismatch usually comes early).
+    The tables are not arguments because every array argument adds type checks to each call from
+    Python. A chunk of one non-cutout block (sky, solid rock) shows no face: tested here, as 8-voxel
+    words, where it is cheaper than on the numpy side (the first mismatch usually comes early).
     """
     words = vox.reshape(-1).view(np.uint64)
     b0 = vox[0, 0, 0]
@@ -663,7 +687,7 @@ class SubMesh:
     @property
     def flipped(self) -> npt.NDArray[np.bool_]:
         """True where the quad is split along corners 1-3 (the 0fps anisotropy fix)."""
-        return np.asarray(_FLIP[self.quads[:, 7]])
+        return np.asarray(FLIP_TABLE[self.quads[:, 7]])
 
     def corners(self) -> npt.NDArray[np.int32]:
         """``int32[n, 4, 3]`` local corner positions (0..32), in emitted order."""
@@ -677,8 +701,8 @@ class ChunkMesh:
     opaque: SubMesh
     cutout: SubMesh
     translucent: SubMesh
-    ao: int
-    mesher: str
+    ao: AoLevels
+    mesher: Mesher
 
     @property
     def passes(self) -> tuple[SubMesh, SubMesh, SubMesh]:
@@ -692,70 +716,58 @@ class ChunkMesh:
 
 _SHAPE: Final = (PADDED_SIZE,) * 3
 _U8: Final = np.dtype(np.uint8)
-# The frozen dataclasses built through their slots: ~0.6 us less per chunk than the two __init__s.
-_new = object.__new__
-_SET_QUADS = SubMesh.__dict__["quads"].__set__
-_SET_MESH = tuple(ChunkMesh.__dict__[k].__set__ for k in ("opaque", "cutout", "translucent", "ao", "mesher"))
+_AO_MODE: Final = {level: mode for mode, level in enumerate(AO_LEVELS)}  # the index into _AO_LUT
+# One shared empty pass (read-only, so sharing is safe): most chunks have no cutout or translucent
+# faces, and their meshes then build one SubMesh instead of three.
+_EMPTY_QUADS = np.zeros((0, 8), np.uint8)
+_EMPTY_QUADS.setflags(write=False)
+_EMPTY: Final = SubMesh(_EMPTY_QUADS)
 
 
-def _sub(quads: npt.NDArray[np.uint8]) -> SubMesh:
-    sub = _new(SubMesh)
-    _SET_QUADS(sub, quads)
-    return sub
-
-
-def check_mesh_options(ao: object, mesher: object) -> None:
-    """Raise :class:`OptionError` naming ``"ao"`` or ``"mesher"`` unless both are valid.
-
-    For callers that want to refuse bad options before filling a chunk.
-    """
-    if isinstance(ao, bool) or ao not in AO_MODES:
-        raise OptionError("ao", f"must be 4 (0fps) or 3 (3-level), got {ao!r}")
-    if mesher not in MESHERS:
-        raise OptionError("mesher", f"must be one of {', '.join(MESHERS)}, got {mesher!r}")
-
-
-def _check_options(padded: object, ao: object, mesher: object) -> npt.NDArray[np.uint8]:
-    check_mesh_options(ao, mesher)
+def _checked(padded: object, ao: object, mesher: object) -> tuple[npt.NDArray[np.uint8], AoLevels, Mesher]:
+    """The arguments of :func:`mesh_chunk` checked, as a C-contiguous array, a plain int and a str."""
+    level = check_ao(ao)
+    name = check_mesher(mesher)
     if not isinstance(padded, np.ndarray):
         raise OptionError("padded", f"must be a numpy array, got {type(padded).__name__}")
     if padded.dtype != np.uint8:
         raise OptionError("padded", f"dtype must be uint8, got {padded.dtype}")
-    shape = (PADDED_SIZE,) * 3
-    if padded.shape != shape:
-        raise OptionError("padded", f"shape must be {shape}, got {padded.shape}")
-    return np.ascontiguousarray(padded)
+    if padded.shape != _SHAPE:
+        raise OptionError("padded", f"shape must be {_SHAPE}, got {padded.shape}")
+    return np.ascontiguousarray(padded), level, name
 
 
-def mesh_chunk(padded: npt.NDArray[np.uint8], *, ao: int = 4, mesher: str = "culled") -> ChunkMesh:
+def mesh_chunk(padded: npt.NDArray[np.uint8], *, ao: int = DEFAULT_AO, mesher: str = DEFAULT_MESHER) -> ChunkMesh:
     """Mesh the 32^3 interior of a padded chunk ``uint8[34, 34, 34]``.
 
-    ``ao``: 4 (0fps, levels 0..3) or 3 (the seed's variant, levels 1..3). ``mesher``: ``"culled"`` (one
-    quad per visible face) or ``"greedy"`` (AO-safe merging). Raises :class:`OptionError` naming
-    ``"padded"``, ``"ao"`` or ``"mesher"``.
+    ``ao`` and ``mesher`` as in :mod:`worldgen.options`: ``ao`` 4 (0fps, levels 0..3) or 3 (the seed's
+    variant, levels 1..3); ``mesher`` ``"culled"`` (one quad per visible face) or ``"greedy"`` (AO-safe
+    merging). Raises :class:`OptionError` naming ``"padded"``, ``"ao"`` or ``"mesher"``.
     """
-    # The common call (a C-contiguous uint8 array from the filler, int ao, a known mesher) is checked
-    # in one expression; anything else takes the full checks, which raise or normalise.
+    # The common call (a C-contiguous uint8 array from the filler, an int ao, a str mesher) is checked
+    # in one expression, since every chunk the service builds comes this way; anything else takes
+    # the full checks, which raise or normalise.
     if (
         type(padded) is np.ndarray
         and padded.dtype is _U8
         and padded.shape == _SHAPE
         and type(ao) is int
-        and (ao == 4 or ao == 3)
-        and (mesher == "culled" or mesher == "greedy")
+        and ao in AO_LEVELS
+        and type(mesher) is str
+        and mesher in MESHERS
         and padded.flags.c_contiguous
     ):
-        vox = padded
+        vox, level, name = padded, ao, mesher
     else:
-        vox = _check_options(padded, ao, mesher)
-    subs = _culled(vox, 0 if ao == 4 else 1)
-    if mesher == "greedy":
+        vox, level, name = _checked(padded, ao, mesher)
+    subs = _culled(vox, _AO_MODE[level])
+    if name == "greedy":
         subs = tuple(_greedy_one(s, *_GREEDY_AXES) for s in subs)
-    mesh = _new(ChunkMesh)
-    set_o, set_c, set_t, set_ao, set_m = _SET_MESH
-    set_o(mesh, _sub(subs[0]))
-    set_c(mesh, _sub(subs[1]))
-    set_t(mesh, _sub(subs[2]))
-    set_ao(mesh, int(ao))
-    set_m(mesh, str(mesher))
-    return mesh
+    o, c, t = subs
+    return ChunkMesh(
+        SubMesh(o) if len(o) else _EMPTY,
+        SubMesh(c) if len(c) else _EMPTY,
+        SubMesh(t) if len(t) else _EMPTY,
+        level,
+        name,
+    )

@@ -2,7 +2,7 @@
 
 opensimplex's module-level ``seed()`` is global state; here every world owns its tables, so two worlds
 in one process never interfere. The kernels call opensimplex's own numba-compiled ``_noise2`` /
-``_noise3`` directly (about 20 / 45 ns per sample) instead of its Python API.
+``_noise3`` per sample, from inside worldgen's kernels.
 
 Fields are numbered (see ``Field``); each gets its own sub-seed ``derive_seed(world_seed, salt)``.
 """
@@ -15,6 +15,12 @@ from enum import IntEnum
 import numpy as np
 import numpy.typing as npt
 from numba import njit
+
+# opensimplex's private kernels, the one use of another package's private names in worldgen: its
+# public API has only Python-level calls (one sample, or whole arrays in a parallel kernel of its own),
+# none that a numba kernel can call per sample, and none that returns a seed's permutation tables.
+# Every world's bytes depend on their exact output, so pyproject.toml pins opensimplex to the one
+# version checked (tests/test_worldgen_noise_pin.py).
 from opensimplex.internals import _init, _noise2, _noise3
 
 from .seeds import derive_seed

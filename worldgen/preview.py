@@ -8,7 +8,6 @@ the very same column kernel as chunk generation, so the map matches the voxels.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -20,9 +19,6 @@ from .coords import VOXEL_XZ_LIMIT
 from .errors import OptionError
 from .png import encode_png
 from .terrain import SEA_LEVEL, SNOW_LINE, column_grid
-
-if TYPE_CHECKING:
-    from .world import World
 
 __all__ = ["MAX_MAP_PIXELS", "MAX_MAP_SCALE", "MAX_MAP_SIDE", "check_map_region", "render_map", "sample_columns"]
 
@@ -106,7 +102,7 @@ def check_map_region(x0: int, z0: int, width: int, height: int, scale: int) -> N
 
 
 def render_map(
-    world: World,
+    perm: npt.NDArray[np.int64],
     x0: int,
     z0: int,
     width: int,
@@ -115,14 +111,14 @@ def render_map(
     *,
     progress: Callable[[int, int], None] | None = None,
 ) -> bytes:
-    """PNG of ``width x height`` pixels; pixel (i, j) shows column (x0 + i*scale, z0 + j*scale)."""
+    """PNG of ``width x height`` pixels; pixel (i, j) shows column (x0 + i*scale, z0 + j*scale) of the
+    world whose permutation tables are ``perm`` (:class:`worldgen.noise.NoiseTables`)."""
     check_map_region(x0, z0, width, height, scale)
     hgt = np.empty((height, width))
     gnd = np.empty((height, width), dtype=np.int64)
     bio = np.empty((height, width), dtype=np.uint8)
     tmp = np.empty((height, width))
     band = max(1, 16384 // width)  # rows per progress step
-    perm = world._tables.perm
     for j0 in range(0, height, band):
         rows = min(band, height - j0)
         sample_columns(

@@ -93,30 +93,26 @@ Frames are 4-byte multiples, so payloads in a stream buffer that starts aligned 
 
 from __future__ import annotations
 
-import ctypes
 import struct
-import sys
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any, Final, NamedTuple
+from typing import Final, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit, types
-from numba.extending import intrinsic
-from numba.np.numpy_support import carray
+from numba import njit
 
 from .coords import CHUNK_SIZE, CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE, ChunkCoord, check_chunk_coord
 from .errors import DecodeError, OptionError
-from .meshing import _FLIP, _K0, _KU, _KV, AO_MODES, MESHERS, PASSES, ChunkMesh
+from .meshing import CORNER_K0, CORNER_KU, CORNER_KV, FLIP_TABLE, PASSES, ChunkMesh, mesh_chunk
+from .options import AO_LEVELS, DEFAULT_LAYOUT, LAYOUTS, MESHERS, check_layout
 from .version import GENERATOR_VERSION
 
 __all__ = [
     "COMPACT_VERTEX",
     "FORMAT_VERSION",
-    "LAYOUTS",
     "STANDARD_VERTEX",
     "DecodedMesh",
     "DecodedSubMesh",
@@ -135,7 +131,7 @@ __all__ = [
 ]
 
 FORMAT_VERSION: Final = 1
-LAYOUTS: Final = ("compact", "standard")
+# The header's layout and mesher bytes are indices into worldgen.options.LAYOUTS and MESHERS.
 MESH_MAGIC: Final = b"VXWM"
 VOXEL_MAGIC: Final = b"VXWV"
 FRAME_MAGIC: Final = b"VXWF"
@@ -173,8 +169,8 @@ _SCRATCH_MAX = 16 << 20  # the largest payload (every face of a 32^3 chunk, stan
 def _scratch(size: int) -> U8:
     """A per-thread reusable work buffer, grown to the largest payload seen (up to 16 MiB).
 
-    A fresh buffer per call costs more than the encoding itself on this VM: freeing it (with the
-    ``bytes`` copy) lets malloc trim the heap, so the next call page-faults the memory back in.
+    Not a fresh buffer per call: freeing it (after the ``bytes`` copy) lets malloc trim the heap, so
+    the next call would page-fault the memory back in, which can cost more than the encoding itself.
     """
     if size > _SCRATCH_MAX:
         return np.empty(size, np.uint8)
@@ -203,8 +199,9 @@ _ZR: Final = CHUNK_Z_RANGE
 
 
 def _coord(coord: object) -> tuple[int, int, int]:
-    """``coord`` checked, as (cx, cy, cz): plain ints in range are returned as they are (~1 us less than
-    building a ChunkCoord through the full checks, which anything else takes and which raise)."""
+    """``coord`` checked, as (cx, cy, cz). Plain ints in range (every call from the pipeline) are
+    returned as they are, without building a ChunkCoord; anything else takes the full checks, which
+    raise."""
     if (type(coord) is tuple or type(coord) is ChunkCoord) and len(coord) == 3:
         cx, cy, cz = coord
         if (
@@ -231,8 +228,8 @@ def _word_tables() -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.ND
     base = np.zeros((6, 4), np.int64)
     for f in range(6):
         for c in range(4):
-            base[f, c] = int((_K0[f, c] * shifts).sum()) | (f << 18) | (c << 21)
-    return base, (_KU * shifts).sum(axis=2), (_KV * shifts).sum(axis=2)
+            base[f, c] = int((CORNER_K0[f, c] * shifts).sum()) | (f << 18) | (c << 21)
+    return base, (CORNER_KU * shifts).sum(axis=2), (CORNER_KV * shifts).sum(axis=2)
 
 
 _W0_BASE, _W0_KU, _W0_KV = _word_tables()
@@ -278,15 +275,13 @@ def warm_up_kernels() -> None:
     """Compile (or load from the cache) every mesher and encoder specialisation, uint32 indices included.
 
     :func:`worldgen.warm_up` covers the common paths; this also encodes a 3D checkerboard (98,304 quads,
-    uint32 indices) so the first huge chunk of a worker does not pay a JIT compile. ~10-30 ms once warm.
+    uint32 indices) so the first huge chunk of a worker does not pay a JIT compile.
     """
-    from .meshing import mesh_chunk
-
     i, j, k = np.indices((34, 34, 34))
     checker = ((i + j + k) % 2 == 0).astype(np.uint8)
     single = np.zeros((34, 34, 34), np.uint8)
     single[5, 5, 5] = 1
-    for ao in AO_MODES:
+    for ao in AO_LEVELS:
         for mesher in MESHERS:
             mesh = mesh_chunk(single, ao=ao, mesher=mesher)
             for layout in LAYOUTS:
@@ -318,8 +313,8 @@ def _fill_compact_unit(quads64, verts32, idx32, wide):  # type: ignore[no-untype
     """Compact vertices of 1x1 quads; ``idx32`` holds uint32 indices if ``wide``, else uint16 pairs.
 
     Returns False, having written nothing, if a quad is not 1x1. The tables are module constants,
-    frozen into the compiled code, and the common loop has no branch: twice as fast as testing each
-    quad and looking its index pairs up.
+    frozen into the compiled code, and the common loop has no branch per quad: the two index words
+    that depend on the diagonal are computed from the flip bit.
     """
     n = quads64.shape[0]
     bad = np.uint64(0)
@@ -329,11 +324,11 @@ def _fill_compact_unit(quads64, verts32, idx32, wide):  # type: ignore[no-untype
         return False
     if wide:
         for q in range(n):
-            _fill_indices(idx32, q, _FLIP[_unit_vertices(quads64[q], verts32, 4 * q)])
+            _fill_indices(idx32, q, FLIP_TABLE[_unit_vertices(quads64[q], verts32, 4 * q)])
         return True
     for q in range(n):
         b = 4 * q
-        flipped = np.uint64(_FLIP[_unit_vertices(quads64[q], verts32, b)])
+        flipped = np.uint64(FLIP_TABLE[_unit_vertices(quads64[q], verts32, b)])
         # Two u16 indices per u32 word, relative to the quad's first vertex b (b + 3 <= 65535, so the
         # low half never carries): (0, 1), (2, 0) or (3, 1) if flipped, (2, 3).
         base = np.uint64(b | (b << 16))
@@ -349,7 +344,7 @@ def _encode_unit(q0, q1, q2, out, head):  # type: ignore[no-untyped-def]  # prag
     """The whole compact payload of a mesh of 1x1 quads, header included, into ``out``: its size.
 
     ``head``: the header's u32 words 2..6 (generator version, cx, cy, cz, layout/ao/mesher/stride).
-    One call with the layout computed here costs less than the Python it replaces (~3 us a chunk).
+    The section layout is computed here, so the common payload costs a single call from Python.
     Returns -1 if a quad is not 1x1. ``out`` must hold 92 + 56 bytes a quad.
     """
     out32 = out.view(np.uint32)
@@ -414,88 +409,31 @@ def _fill_indices(idx, q, flipped):  # type: ignore[no-untyped-def]  # pragma: n
         idx[i + 3], idx[i + 4], idx[i + 5] = b, b + 2, b + 3
 
 
-_U8_PTR: Any = types.CPointer(types.uint8)  # type: ignore[no-untyped-call]
-
-
-@intrinsic
-def _u8_pointer_intrinsic(typingctx, addr):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
-    """An integer address as a ``uint8*`` (LLVM inttoptr), for :func:`numba.carray`."""
-    if not isinstance(addr, types.Integer):
-        return None
-
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-    return _U8_PTR(addr), codegen
-
-
-_u8_pointer: Any = _u8_pointer_intrinsic  # Any: mypy reads an intrinsic's typing signature as its own
-
-
-@njit(cache=True)
-def _encode_unit_into(q0, q1, q2, addr, size, head):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """:func:`_encode_unit` into the ``size`` bytes at ``addr``; -1, having written nothing, unless
-    ``size`` is exactly the payload's."""
-    total = MESH_HEADER_SIZE
-    for nq in (q0.shape[0], q1.shape[0], q2.shape[0]):
-        total += 32 * nq + 6 * nq * (4 if 4 * nq > 0x10000 else 2)
-    if total != size:
-        return -1
-    return _encode_unit(q0, q1, q2, carray(_u8_pointer(addr), size), head)
-
-
-# The compact payload is written straight into a new, uninitialised ``bytes`` of its exact size: the
-# copy out of a scratch buffer cost ~3 us for 2.6k quads (146 KB), and ``bytes(n)`` zero-fills. Safe
-# because nothing else holds the object until it is filled (its hash is computed lazily). CPython
-# only (the data's offset in the object), checked once here; elsewhere the scratch buffer and a copy.
-_new_bytes = ctypes.pythonapi.PyBytes_FromStringAndSize
-_new_bytes.restype = ctypes.py_object
-_new_bytes.argtypes = (ctypes.c_void_p, ctypes.c_ssize_t)
-_BYTES_DATA: Final = bytes.__basicsize__ - 1  # offset of ``ob_sval``
-
-
-def _bytes_in_place() -> bool:
-    if sys.implementation.name != "cpython":
-        return False
-    probe = _new_bytes(None, 8)
-    ctypes.memmove(id(probe) + _BYTES_DATA, b"VXWMtest", 8)
-    return bool(probe == b"VXWMtest")
-
-
-_IN_PLACE: Final = _bytes_in_place()
-
-
 def _encode_culled_compact(mesh: ChunkMesh, cc: tuple[int, int, int]) -> bytes | None:
     """The compact payload of a culled mesh in one kernel call, or None for the general path (quads
     not all 1x1, or arrays that are not the mesher's own writable C-contiguous ones)."""
     q0, q1, q2 = _plain(mesh.opaque.quads), _plain(mesh.cutout.quads), _plain(mesh.translucent.quads)
     if q0 is None or q1 is None or q2 is None:
         return None
-    n0, n1, n2 = q0.shape[0], q1.shape[0], q2.shape[0]
+    # Header bytes 24..27: layout 0 (compact), ao, mesher 0 (culled), vertex stride 8.
     head = (GENERATOR_VERSION, cc[0] & 0xFFFFFFFF, cc[1] & 0xFFFFFFFF, cc[2] & 0xFFFFFFFF, mesh.ao << 8 | 8 << 24)
-    if _IN_PLACE:
-        # 32 bytes of vertices and 12 of u16 indices a quad; 24 of u32 indices in a pass of > 16384.
-        size = MESH_HEADER_SIZE + 44 * (n0 + n1 + n2)
-        size += 12 * ((n0 > 0x4000) * n0 + (n1 > 0x4000) * n1 + (n2 > 0x4000) * n2)
-        out: bytes = _new_bytes(None, size)
-        return out if _encode_unit_into(q0, q1, q2, id(out) + _BYTES_DATA, size, head) == size else None
-    buf = _scratch(MESH_HEADER_SIZE + 56 * (n0 + n1 + n2))
+    buf = _scratch(MESH_HEADER_SIZE + 56 * (q0.shape[0] + q1.shape[0] + q2.shape[0]))
     size = _encode_unit(q0, q1, q2, buf, head)
     return None if size < 0 else buf[:size].tobytes()
 
 
-def encode_mesh(mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, layout: str = "compact") -> bytes:
+def encode_mesh(
+    mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, layout: str = DEFAULT_LAYOUT
+) -> bytes:
     """Encode a chunk mesh as a wire v1 mesh payload (``layout`` ``"compact"`` or ``"standard"``)."""
-    if layout not in LAYOUTS:
-        raise OptionError("layout", f"must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+    lay = LAYOUTS.index(check_layout(layout))
     if not isinstance(mesh, ChunkMesh):
         raise OptionError("mesh", f"must be a ChunkMesh, got {type(mesh).__name__}")
     cc = _coord(coord)
-    if layout == "compact" and mesh.mesher == "culled" and mesh.ao in AO_MODES:
+    if lay == 0 and mesh.mesher == "culled" and mesh.ao in AO_LEVELS:
         payload = _encode_culled_compact(mesh, cc)
         if payload is not None:
             return payload
-    lay = LAYOUTS.index(layout)
     stride = _STRIDES[lay]
     fields: list[int] = []
     cursor = MESH_HEADER_SIZE
@@ -529,11 +467,11 @@ def encode_mesh(mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, la
         idx = ibytes.view(np.uint16 if isz == 2 else np.uint32)
         if lay == 0:
             verts = vbytes.view(np.uint32).reshape(vc, 2)
-            _fill_compact(sub.quads, _W0_BASE, _W0_KU, _W0_KV, _FLIP, verts, idx)
+            _fill_compact(sub.quads, _W0_BASE, _W0_KU, _W0_KV, FLIP_TABLE, verts, idx)
         else:
             pos = vbytes.view(np.float32).reshape(vc, 5)  # words 0..2; the halves are words 3..4
             uv = vbytes.view(np.uint16).reshape(vc, 10)  # halves 6..9
-            _fill_standard(sub.quads, _K0, _KU, _KV, _FLIP, _F16_BITS, pos, uv, idx)
+            _fill_standard(sub.quads, CORNER_K0, CORNER_KU, CORNER_KV, FLIP_TABLE, _F16_BITS, pos, uv, idx)
     return buf.tobytes()
 
 
@@ -645,7 +583,7 @@ def decode_mesh(data: bytes | bytearray | memoryview) -> DecodedMesh:
         raise DecodeError("header_size", f"expected {MESH_HEADER_SIZE}, got {hsize}")
     if lay >= len(LAYOUTS):
         raise DecodeError("layout", f"expected 0 (compact) or 1 (standard), got {lay}")
-    if ao not in AO_MODES:
+    if ao not in AO_LEVELS:
         raise DecodeError("ao", f"expected 4 or 3, got {ao}")
     if mesher >= len(MESHERS):
         raise DecodeError("mesher", f"expected 0 (culled) or 1 (greedy), got {mesher}")
@@ -798,6 +736,7 @@ class FrameKind(IntEnum):
 
 
 _KIND_MAGIC: Final = {FrameKind.MESH: MESH_MAGIC, FrameKind.VOXELS: VOXEL_MAGIC}
+_FRAME_KINDS: Final = frozenset(FrameKind)
 
 
 class Frame(NamedTuple):
@@ -843,7 +782,7 @@ def decode_frame(data: bytes | bytearray | memoryview, offset: int = 0) -> tuple
     magic, n, cx, cy, cz, kind, reserved = _FRAME_HEAD.unpack_from(rest)
     if magic != FRAME_MAGIC:
         raise DecodeError("frame.magic", f"expected {FRAME_MAGIC!r}, got {bytes(magic)!r}")
-    if kind not in FrameKind._value2member_map_:
+    if kind not in _FRAME_KINDS:
         raise DecodeError("frame.kind", f"expected 1 (mesh) or 2 (voxels), got {kind}")
     if reserved != _ZERO3:
         raise DecodeError("frame.reserved", "must be zero")

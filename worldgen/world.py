@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
+from . import preview
 from .biomes import BIOMES
 from .blocks import Block
 from .climate import CLIMATE_NAMES, N_CLIMATE
@@ -21,6 +22,18 @@ from .errors import OptionError
 from .features import TREE_MAX_HEIGHT, mark_tree_anchors, place_ores, place_trees
 from .hashing import seed_u64
 from .noise import NoiseTables, make_tables
+from .options import (
+    DEFAULT_AO,
+    DEFAULT_LAYOUT,
+    DEFAULT_MESHER,
+    DEFAULT_PADDING,
+    MeshOptions,
+    check_ao,
+    check_layout,
+    check_mesher,
+    check_padding,
+)
+from .pipeline import mesh_payload, voxels_payload
 from .seeds import seed_to_int
 from .shape import MAX_OVERHANG, MAX_SURFACE_HEIGHT, MIN_SURFACE_HEIGHT
 from .terrain import CAVE_FLOOR, CRUST_SEA, FEATURE_MARGIN, chunk_columns, column_grid, fill_terrain
@@ -139,15 +152,14 @@ class World:
 
     # -- voxels ---------------------------------------------------------------------------------
 
-    def chunk_voxels(self, cx: int, cy: int, cz: int, padding: int = 1) -> Voxels:
+    def chunk_voxels(self, cx: int, cy: int, cz: int, padding: int = DEFAULT_PADDING) -> Voxels:
         """Block ids of chunk (cx, cy, cz) as a C-ordered ``uint8`` array indexed ``[x, y, z]``.
 
         ``padding=1`` (default) gives the 34^3 padded chunk whose element ``[i, j, k]`` is world voxel
         ``(32cx - 1 + i, 32cy - 1 + j, 32cz - 1 + k)``; ``padding=0`` the 32^3 interior.
         """
         coord = check_chunk_coord(cx, cy, cz)
-        if padding not in (0, 1) or isinstance(padding, bool):
-            raise OptionError("padding", f"must be 0 or 1, got {padding!r}")
+        padding = check_padding(padding)
         padded = self._fill_padded(coord)
         if padding == 0:
             return np.ascontiguousarray(padded[1:-1, 1:-1, 1:-1])
@@ -169,30 +181,28 @@ class World:
     # -- meshes and encodings -----------------------------------------------------------------
 
     def chunk_mesh(
-        self, cx: int, cy: int, cz: int, *, layout: str = "compact", ao: int = 4, mesher: str = "culled"
+        self,
+        cx: int,
+        cy: int,
+        cz: int,
+        *,
+        layout: str = DEFAULT_LAYOUT,
+        ao: int = DEFAULT_AO,
+        mesher: str = DEFAULT_MESHER,
     ) -> bytes:
         """The chunk's mesh encoded in wire format v1 (docs/wire-format.md), ready to send.
 
         ``layout``: ``"compact"`` (8 bytes per vertex, default) or ``"standard"`` (float32 position +
         float16x4 UV, 20 bytes); ``ao``: 4 (0fps, default) or 3 (the seed devlog's 3 levels);
-        ``mesher``: ``"culled"`` (default) or ``"greedy"``.
+        ``mesher``: ``"culled"`` (default) or ``"greedy"``. See :mod:`worldgen.options`.
         """
-        from .meshing import check_mesh_options, mesh_chunk
-        from .wire import LAYOUTS, encode_mesh
+        # Options and coordinates are checked before the fill, so bad ones cost nothing.
+        options = MeshOptions(check_layout(layout), check_ao(ao), check_mesher(mesher))
+        return mesh_payload(self, check_chunk_coord(cx, cy, cz), options)
 
-        # Options are checked before the fill, so bad ones cost nothing.
-        if layout not in LAYOUTS:
-            raise OptionError("layout", f"must be one of {', '.join(LAYOUTS)}, got {layout!r}")
-        check_mesh_options(ao, mesher)
-        coord = check_chunk_coord(cx, cy, cz)
-        mesh = mesh_chunk(self._fill_padded(coord), ao=ao, mesher=mesher)
-        return encode_mesh(mesh, coord, layout=layout)
-
-    def chunk_voxels_encoded(self, cx: int, cy: int, cz: int, padding: int = 1) -> bytes:
+    def chunk_voxels_encoded(self, cx: int, cy: int, cz: int, padding: int = DEFAULT_PADDING) -> bytes:
         """The chunk's block ids in the wire format's palette + run-length voxel encoding."""
-        from .wire import encode_voxels
-
-        return encode_voxels(self.chunk_voxels(cx, cy, cz, padding=padding), (cx, cy, cz), padding=padding)
+        return voxels_payload(self, check_chunk_coord(cx, cy, cz), padding)
 
     # -- columns --------------------------------------------------------------------------------
 
@@ -236,7 +246,5 @@ class World:
     ) -> bytes:
         """A PNG map of the region whose top-left column is (x0, z0): ``width x height`` pixels, each
         ``scale`` voxels wide, coloured by biome (water by depth) with hill shading. North (-z) is up."""
-        from .preview import render_map
-
-        return render_map(self, x0, z0, width, height, scale, progress=progress)
+        return preview.render_map(self._tables.perm, x0, z0, width, height, scale, progress=progress)
 

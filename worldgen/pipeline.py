@@ -1,0 +1,86 @@
+"""The one path from a chunk to its wire bytes: fill -> mesh -> encode.
+
+``World.chunk_mesh`` and ``World.chunk_voxels_encoded`` are these functions applied to the world
+itself; an adapter that wants to know where the time goes (the server's pool workers record it per
+stage) passes ``timings``. The voxels come from any :class:`VoxelSource`, such as a ``World``: this
+module needs no import of :mod:`worldgen.world`, which imports it.
+
+Stages, in order: ``"fill"`` (the source's block ids), ``"mesh"`` (:func:`worldgen.meshing.mesh_chunk`,
+mesh payloads only) and ``"encode"`` (:mod:`worldgen.wire`). ``timings(stage, seconds)`` is called
+once per stage, in that order, after the payload is built: a build that raises reports nothing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from time import perf_counter
+from typing import Final, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from .coords import ChunkCoord
+from .meshing import mesh_chunk
+from .options import DEFAULT_PADDING, MeshOptions, check_padding
+from .wire import encode_mesh, encode_voxels
+
+__all__ = ["MESH_STAGES", "VOXEL_STAGES", "Timings", "VoxelSource", "mesh_payload", "voxels_payload"]
+
+Timings = Callable[[str, float], None]
+"""Called as ``timings(stage, seconds)`` for each stage of a build."""
+
+MESH_STAGES: Final = ("fill", "mesh", "encode")
+VOXEL_STAGES: Final = ("fill", "encode")
+
+
+class VoxelSource(Protocol):
+    """Anything that fills chunks as :meth:`worldgen.World.chunk_voxels` does."""
+
+    def chunk_voxels(self, cx: int, cy: int, cz: int, padding: int = DEFAULT_PADDING) -> npt.NDArray[np.uint8]:
+        """Block ids of chunk (cx, cy, cz), ``uint8[E, E, E]`` with ``E = 32 + 2 * padding``."""
+        ...
+
+
+def mesh_payload(
+    source: VoxelSource,
+    coord: ChunkCoord | tuple[int, int, int],
+    options: MeshOptions,
+    *,
+    timings: Timings | None = None,
+) -> bytes:
+    """The wire v1 mesh payload of chunk ``coord``: its padded chunk from ``source``, meshed and
+    encoded as ``options`` say."""
+    cx, cy, cz = coord
+    t0 = perf_counter()
+    padded = source.chunk_voxels(cx, cy, cz, padding=1)
+    t1 = perf_counter()
+    mesh = mesh_chunk(padded, ao=options.ao, mesher=options.mesher)
+    t2 = perf_counter()
+    data = encode_mesh(mesh, coord, layout=options.layout)
+    t3 = perf_counter()
+    if timings is not None:
+        timings("fill", t1 - t0)
+        timings("mesh", t2 - t1)
+        timings("encode", t3 - t2)
+    return data
+
+
+def voxels_payload(
+    source: VoxelSource,
+    coord: ChunkCoord | tuple[int, int, int],
+    padding: int = DEFAULT_PADDING,
+    *,
+    timings: Timings | None = None,
+) -> bytes:
+    """The wire v1 voxel payload of chunk ``coord`` with ``padding`` (0 or 1) voxels of apron."""
+    padding = check_padding(padding)
+    cx, cy, cz = coord
+    t0 = perf_counter()
+    blocks = source.chunk_voxels(cx, cy, cz, padding=padding)
+    t1 = perf_counter()
+    data = encode_voxels(blocks, coord, padding=padding)
+    t2 = perf_counter()
+    if timings is not None:
+        timings("fill", t1 - t0)
+        timings("encode", t2 - t1)
+    return data

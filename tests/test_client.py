@@ -7,6 +7,7 @@ pinned by test_server_overload.py); a real 503 is mapped once too, on a 1-worker
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import functools
 import itertools
 import time
@@ -18,11 +19,14 @@ import pytest
 from server_fixtures import RunningServer, server, start_server  # noqa: F401  (pytest fixture)
 
 import voxel_client
-from server.ordering import Region, normalise_direction, plan
+import worldgen.wire
+from server.streaming.ordering import Region, normalise_direction, plan
 from voxel_client import (
     AsyncClient,
     BadRequest,
     Client,
+    ColumnInfo,
+    DecodedMesh,
     Overloaded,
     ProtocolError,
     SessionError,
@@ -30,7 +34,7 @@ from voxel_client import (
 )
 from worldgen import BLOCKS, World
 from worldgen.coords import ChunkCoord
-from worldgen.wire import DecodedMesh, decode_mesh, encode_frame
+from worldgen.wire import decode_mesh, encode_frame
 
 SEED = "client-tests"
 
@@ -40,7 +44,8 @@ def world(seed: str = SEED) -> World:
     return World(seed)
 
 
-def assert_same_mesh(a: DecodedMesh, b: DecodedMesh) -> None:
+def assert_same_mesh(a: DecodedMesh, b: DecodedMesh | worldgen.wire.DecodedMesh) -> None:
+    """The client's decoded mesh equals the library's (the client has its own decoder and types)."""
     assert (a.coord, a.layout, a.ao, a.mesher, a.generator_version) == (
         b.coord,
         b.layout,
@@ -106,8 +111,13 @@ def test_info_blocks_column(server: RunningServer) -> None:
         info = client.info()
         assert info["chunk_size"] == 32
         assert info["versions"]["wire_format"] == 1
-        assert client.blocks() == list(BLOCKS)
-        assert client.column(100, -250) == world().column(100, -250)
+        blocks = client.blocks()
+        # The client's BlockInfo / ColumnInfo are its own classes with the library's fields.
+        assert [dataclasses.astuple(b) for b in blocks] == [dataclasses.astuple(b) for b in BLOCKS]
+        assert [b.render_class.name for b in blocks] == [b.render_class.name for b in BLOCKS]
+        column = client.column(100, -250)
+        assert isinstance(column, ColumnInfo)
+        assert column.as_dict() == world().column(100, -250).as_dict()
 
 
 def test_async_single_requests_and_etag_cache(server: RunningServer) -> None:
@@ -118,7 +128,7 @@ def test_async_single_requests_and_etag_cache(server: RunningServer) -> None:
             )
             assert_same_mesh(mesh, decode_mesh(world().chunk_mesh(0, -1, 0)))
             assert np.array_equal(vox, world().chunk_voxels(0, -1, 0))
-            assert column == world().column(5, 6)
+            assert column.as_dict() == world().column(5, 6).as_dict()
             assert client.config.cache.hits == 0
             # Revalidated with If-None-Match: a 304, served from the cache.
             assert await client.get_mesh_bytes(0, -1, 0) == world().chunk_mesh(0, -1, 0)

@@ -1,22 +1,18 @@
-"""The blocking client: :class:`Client` and its stream iterator :class:`ChunkStream`."""
+"""The asyncio client: :class:`AsyncClient` and its stream iterator :class:`AsyncChunkStream`
+(the WebSocket session is in ``_session.py``)."""
 
 from __future__ import annotations
 
+import asyncio
 import json
-import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import AsyncIterator, Awaitable, Callable, Iterable, Sequence
 from types import TracebackType
 from typing import Any, Generic, TypeVar
 
 import httpx
 import numpy as np
 import numpy.typing as npt
-
-from worldgen.blocks import BlockInfo
-from worldgen.coords import ChunkCoord
-from worldgen.wire import DecodedMesh, Frame
-from worldgen.world import ColumnInfo
 
 from ._base import DEFAULT_TIMEOUT, ClientConfig, RequestSpec, StreamSpec, coord_of, map_httpx_error
 from ._errors import ClientError, ProtocolError, error_for_status
@@ -35,26 +31,29 @@ from ._protocol import (
     parse_blocks,
     parse_column,
 )
+from ._session import Session
+from ._types import BlockInfo, ChunkCoord, ColumnInfo
+from .wire import DecodedMesh, Frame
 
-__all__ = ["ChunkStream", "Client"]
+__all__ = ["AsyncChunkStream", "AsyncClient"]
 
 T = TypeVar("T")
 
 
-class ChunkStream(Iterator[T], Generic[T]):
-    """The frames of one HTTP stream as they arrive: an iterator of ``(coord, mesh)`` (or
+class AsyncChunkStream(AsyncIterator[T], Generic[T]):
+    """The frames of one HTTP stream as they arrive: an async iterator of ``(coord, mesh)`` (or
     ``(coord, payload bytes)`` for the raw variants), each chunk exactly once.
 
-    The request is sent on the first ``next()``. Use it in a ``with`` block (or call :meth:`close`)
-    when you may stop early: closing the connection makes the server withdraw the builds still queued.
+    The request is sent on the first ``__anext__``. Use ``async with`` (or ``await aclose()``) when
+    you may stop early: closing the connection makes the server withdraw the builds still queued.
     Raises :class:`~voxel_client.StreamIncomplete` if the stream ends before all of its frames.
     """
 
-    def __init__(self, open_response: Callable[[], httpx.Response], convert: Callable[[Frame], T]) -> None:
+    def __init__(self, open_response: Callable[[], Awaitable[httpx.Response]], convert: Callable[[Frame], T]) -> None:
         self._open = open_response
         self._convert = convert
         self._response: httpx.Response | None = None
-        self._chunks: Iterator[bytes] | None = None
+        self._chunks: AsyncIterator[bytes] | None = None
         self._reader: FrameReader | None = None
         self._pending: deque[Frame] = deque()
         self._done = False
@@ -68,67 +67,61 @@ class ChunkStream(Iterator[T], Generic[T]):
     def received(self) -> int:
         return 0 if self._reader is None else self._reader.received
 
-    def _start(self) -> tuple[Iterator[bytes], FrameReader]:
+    async def _start(self) -> tuple[AsyncIterator[bytes], FrameReader]:
         if self._chunks is None or self._reader is None:
-            self._response = self._open()
+            self._response = await self._open()
             try:
                 self._reader = FrameReader(chunk_count(self._response.headers))
             except ProtocolError:
-                self.close()
+                await self.aclose()
                 raise
-            self._chunks = self._response.iter_bytes()
+            self._chunks = self._response.aiter_bytes()
         return self._chunks, self._reader
 
-    def __iter__(self) -> ChunkStream[T]:
+    def __aiter__(self) -> AsyncChunkStream[T]:
         return self
 
-    def __next__(self) -> T:
+    async def __anext__(self) -> T:
         while not self._pending:
             if self._done:
-                raise StopIteration
-            chunks, reader = self._start()
+                raise StopAsyncIteration
+            chunks, reader = await self._start()
             try:
-                data = next(chunks, None)
+                data = await anext(chunks, None)
                 if data is None:
                     self._done = True
                     reader.finish()
-                    self.close()
+                    await self.aclose()
                 else:
                     self._pending.extend(reader.feed(data))
             except httpx.HTTPError as exc:
                 self._done = True
-                self.close()
+                await self.aclose()
                 if isinstance(exc, httpx.RemoteProtocolError | httpx.ReadError):
                     reader.finish(cause=str(exc) or type(exc).__name__)  # raises StreamIncomplete if short
                 raise map_httpx_error(exc) from exc
-            except ClientError:
+            except (ClientError, asyncio.CancelledError):
                 self._done = True
-                self.close()
+                await self.aclose()
                 raise
         return self._convert(self._pending.popleft())
 
-    def close(self) -> None:
+    async def aclose(self) -> None:
         """Close the connection (the server then stops building for this stream)."""
         self._done = True
         if self._response is not None:
-            self._response.close()
+            await self._response.aclose()
 
-    def __enter__(self) -> ChunkStream[T]:
+    async def __aenter__(self) -> AsyncChunkStream[T]:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    async def __aexit__(self, *exc: object) -> None:
+        await self.aclose()
 
 
-class Client:
-    """A blocking client of one world of a voxel-worldgen server.
-
-    ``layout``, ``ao`` and ``mesher`` are the default mesh options (each method can override them);
-    ``retries`` > 0 retries a request answered 503 (or 429) after the server's ``Retry-After``,
-    capped at ``max_retry_wait`` seconds; ``cache_size`` > 0 keeps that many chunk/column bodies and
-    revalidates them with ``If-None-Match`` (a 304 costs the server no build). ``transport`` is passed
-    to httpx (e.g. ``httpx.MockTransport`` in tests).
-    """
+class AsyncClient:
+    """The asyncio twin of :class:`~voxel_client.Client` (same arguments and methods, awaited), plus
+    :meth:`session`, the WebSocket that follows a moving position."""
 
     def __init__(
         self,
@@ -143,7 +136,7 @@ class Client:
         max_retry_wait: float = 5.0,
         cache_size: int = 0,
         headers: dict[str, str] | None = None,
-        transport: httpx.BaseTransport | None = None,
+        transport: httpx.AsyncBaseTransport | None = None,
         trust_env: bool = True,
     ) -> None:
         self.config = ClientConfig(
@@ -157,7 +150,8 @@ class Client:
             max_retry_wait=max_retry_wait,
             cache_size=cache_size,
         )
-        self._http = httpx.Client(
+        self._trust_env = trust_env
+        self._http = httpx.AsyncClient(
             base_url=self.config.base_url,
             timeout=timeout,
             headers=headers,
@@ -166,19 +160,19 @@ class Client:
         )
 
     # -- lifecycle ----------------------------------------------------------------------------
-    def close(self) -> None:
-        self._http.close()
+    async def aclose(self) -> None:
+        await self._http.aclose()
 
-    def __enter__(self) -> Client:
+    async def __aenter__(self) -> AsyncClient:
         return self
 
-    def __exit__(
+    async def __aexit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
-        self.close()
+        await self.aclose()
 
     # -- plumbing -----------------------------------------------------------------------------
-    def _send(
+    async def _send(
         self, spec: RequestSpec, *, stream: bool = False, headers: dict[str, str] | None = None
     ) -> httpx.Response:
         """Send ``spec``; return a response with a status below 400 (304 included), else raise,
@@ -189,58 +183,58 @@ class Client:
                 spec.method, spec.path, params=spec.params, json=spec.json, headers=headers
             )
             try:
-                response = self._http.send(request, stream=stream)
+                response = await self._http.send(request, stream=stream)
                 if response.status_code < 400:
                     return response
-                body = response.read()
+                body = await response.aread()
             except httpx.HTTPError as exc:
                 raise map_httpx_error(exc) from exc
-            response.close()
+            await response.aclose()
             error = error_for_status(response.status_code, body, response.headers, str(request.url))
             delay = self.config.retry.delay(error, attempt)
             if delay is None:
                 raise error
-            time.sleep(delay)
+            await asyncio.sleep(delay)
             attempt += 1
 
-    def _get_bytes(self, spec: RequestSpec) -> bytes:
+    async def _get_bytes(self, spec: RequestSpec) -> bytes:
         cache = self.config.cache
         key = cache_key(spec.path, spec.params)
-        response = self._send(spec, headers=cache.headers(key))
+        response = await self._send(spec, headers=cache.headers(key))
         if response.status_code == 304:
             cached = cache.get(key)
             if cached is not None:
                 return cached
-            response = self._send(spec)  # evicted meanwhile: ask again without a validator
+            response = await self._send(spec)  # evicted meanwhile: ask again without a validator
         if response.status_code != 200:
             raise ProtocolError("status", f"unexpected status {response.status_code} for {spec.path}")
         cache.put(key, response.headers.get("etag"), response.content)
         return response.content
 
-    def _get_json(self, spec: RequestSpec) -> Any:
-        data = self._get_bytes(spec)
+    async def _get_json(self, spec: RequestSpec) -> Any:
+        data = await self._get_bytes(spec)
         try:
             return json.loads(data)
         except ValueError as exc:
             raise ProtocolError("json", f"{spec.path} did not answer JSON: {exc}") from None
 
     # -- single requests ----------------------------------------------------------------------
-    def info(self) -> dict[str, Any]:
+    async def info(self) -> dict[str, Any]:
         """``GET /v1/info``: versions, chunk geometry, coordinate ranges, options and limits."""
-        data = self._get_json(RequestSpec("GET", "/v1/info"))
+        data = await self._get_json(RequestSpec("GET", "/v1/info"))
         if not isinstance(data, dict):
             raise ProtocolError("info", "not a JSON object")
         return data
 
-    def blocks(self) -> list[BlockInfo]:
+    async def blocks(self) -> list[BlockInfo]:
         """``GET /v1/blocks``: the block registry (id, name, colour, render class) for palettes."""
-        return parse_blocks(self._get_json(RequestSpec("GET", "/v1/blocks")))
+        return parse_blocks(await self._get_json(RequestSpec("GET", "/v1/blocks")))
 
-    def column(self, x: int, z: int) -> ColumnInfo:
+    async def column(self, x: int, z: int) -> ColumnInfo:
         """Biome, surface height and climate of world column (x, z) (voxel coordinates)."""
-        return parse_column(self._get_json(self.config.column_request(x, z)))
+        return parse_column(await self._get_json(self.config.column_request(x, z)))
 
-    def get_mesh_bytes(
+    async def get_mesh_bytes(
         self,
         cx: int,
         cy: int,
@@ -251,9 +245,10 @@ class Client:
         mesher: Mesher | None = None,
     ) -> bytes:
         """The encoded mesh of a chunk (wire format v1), byte-identical to ``World(seed).chunk_mesh``."""
-        return self._get_bytes(self.config.mesh_request(coord_of(cx, cy, cz), self.config.opts(layout, ao, mesher)))
+        spec = self.config.mesh_request(coord_of(cx, cy, cz), self.config.opts(layout, ao, mesher))
+        return await self._get_bytes(spec)
 
-    def get_mesh(
+    async def get_mesh(
         self,
         cx: int,
         cy: int,
@@ -266,21 +261,21 @@ class Client:
         """The decoded mesh of a chunk (numpy vertex and index arrays per sub-mesh)."""
         coord = coord_of(cx, cy, cz)
         opts = self.config.opts(layout, ao, mesher)
-        return check_mesh(self._get_bytes(self.config.mesh_request(coord, opts)), coord, opts)
+        return check_mesh(await self._get_bytes(self.config.mesh_request(coord, opts)), coord, opts)
 
-    def get_voxels_bytes(self, cx: int, cy: int, cz: int, padding: int = 1) -> bytes:
+    async def get_voxels_bytes(self, cx: int, cy: int, cz: int, padding: int = 1) -> bytes:
         """The encoded block ids of a chunk (wire format v1 voxel payload)."""
-        return self._get_bytes(self.config.voxels_request(coord_of(cx, cy, cz), padding))
+        return await self._get_bytes(self.config.voxels_request(coord_of(cx, cy, cz), padding))
 
-    def get_voxels(self, cx: int, cy: int, cz: int, padding: int = 1) -> npt.NDArray[np.uint8]:
-        """Block ids ``uint8[E, E, E]`` indexed ``[x, y, z]``, ``E = 32 + 2 * padding`` (as
-        ``World(seed).chunk_voxels``)."""
+    async def get_voxels(self, cx: int, cy: int, cz: int, padding: int = 1) -> npt.NDArray[np.uint8]:
+        """Block ids ``uint8[E, E, E]`` indexed ``[x, y, z]``, ``E = 32 + 2 * padding``."""
         coord = coord_of(cx, cy, cz)
-        return decode_voxel_payload(self._get_bytes(self.config.voxels_request(coord, padding)), coord, padding)
+        data = await self._get_bytes(self.config.voxels_request(coord, padding))
+        return decode_voxel_payload(data, coord, padding)
 
     # -- streams ------------------------------------------------------------------------------
-    def _stream(self, spec: StreamSpec, convert: Callable[[Frame], T]) -> ChunkStream[T]:
-        return ChunkStream(lambda: self._send(spec.request, stream=True), convert)
+    def _stream(self, spec: StreamSpec, convert: Callable[[Frame], T]) -> AsyncChunkStream[T]:
+        return AsyncChunkStream(lambda: self._send(spec.request, stream=True), convert)
 
     @staticmethod
     def _decoder(opts: MeshOptions) -> Callable[[Frame], tuple[ChunkCoord, DecodedMesh]]:
@@ -302,7 +297,7 @@ class Client:
         layout: Layout | None = None,
         ao: Ao | None = None,
         mesher: Mesher | None = None,
-    ) -> ChunkStream[tuple[ChunkCoord, DecodedMesh]]:
+    ) -> AsyncChunkStream[tuple[ChunkCoord, DecodedMesh]]:
         """Every chunk of the view region around chunk (cx, cy, cz), nearest first (biased towards
         ``direction`` when given), decoded: ``GET /v1/worlds/{seed}/stream``."""
         opts = self.config.opts(layout, ao, mesher)
@@ -321,7 +316,7 @@ class Client:
         layout: Layout | None = None,
         ao: Ao | None = None,
         mesher: Mesher | None = None,
-    ) -> ChunkStream[tuple[ChunkCoord, bytes]]:
+    ) -> AsyncChunkStream[tuple[ChunkCoord, bytes]]:
         """As :meth:`stream_region`, yielding the encoded mesh payloads undecoded."""
         opts = self.config.opts(layout, ao, mesher)
         return self._stream(
@@ -337,8 +332,32 @@ class Client:
         layout: Layout | None = None,
         ao: Ao | None = None,
         mesher: Mesher | None = None,
-    ) -> ChunkStream[tuple[ChunkCoord, DecodedMesh]]:
+    ) -> AsyncChunkStream[tuple[ChunkCoord, DecodedMesh]]:
         """An explicit list of chunks (``POST .../stream``), each once; nearest first from ``centre``
         when given, else in list order."""
         opts = self.config.opts(layout, ao, mesher)
         return self._stream(self.config.list_stream(coords, centre, direction, opts), self._decoder(opts))
+
+    # -- WebSocket ----------------------------------------------------------------------------
+    def session(
+        self,
+        *,
+        layout: Layout | None = None,
+        ao: Ao | None = None,
+        mesher: Mesher | None = None,
+        window: int | None = None,
+        ping_interval: float = 20.0,
+    ) -> Session:
+        """A WebSocket session (``WS /v1/worlds/{seed}/ws``) that follows a moving position; use it as
+        ``async with client.session() as s: await s.move(...); async for coord, mesh in s: ...``.
+
+        ``window`` is the number of unacknowledged frames the server may send (server default 8);
+        the session acknowledges every frame as it receives it and pings when otherwise idle."""
+        return Session(
+            self.config.ws_url,
+            self.config.opts(layout, ao, mesher),
+            window=window,
+            open_timeout=self.config.timeout,
+            ping_interval=ping_interval,
+            proxy=self._trust_env,
+        )

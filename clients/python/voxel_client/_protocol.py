@@ -13,13 +13,19 @@ from urllib.parse import quote
 import numpy as np
 import numpy.typing as npt
 
-from worldgen.blocks import BlockInfo, RenderClass
-from worldgen.coords import ChunkCoord
-from worldgen.errors import DecodeError
-from worldgen.wire import DecodedMesh, Frame, FrameKind, decode_frame, decode_mesh, decode_voxels
-from worldgen.world import ColumnInfo
-
 from ._errors import HTTPStatusError, Overloaded, ProtocolError, StreamIncomplete, TooManyStreams
+from ._types import BlockInfo, ChunkCoord, ColumnInfo, RenderClass
+from .wire import (
+    FRAME_HEADER_SIZE,
+    FRAME_MAGIC,
+    DecodedMesh,
+    DecodeError,
+    Frame,
+    FrameKind,
+    decode_frame,
+    decode_mesh,
+    decode_voxels,
+)
 
 __all__ = [
     "FRAME_HEADER_SIZE",
@@ -48,9 +54,7 @@ Mesher = Literal["culled", "greedy"]
 Seed = int | str
 Direction = Sequence[float]
 
-FRAME_HEADER_SIZE = 24
 MAX_FRAME_BYTES = 64 * 1024 * 1024  # far above the largest possible chunk mesh; guards against garbage
-_FRAME_MAGIC = b"VXWF"
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,7 +123,7 @@ def decode_voxel_payload(payload: bytes, coord: ChunkCoord, padding: int) -> npt
 
 
 def parse_blocks(data: Any) -> list[BlockInfo]:
-    """``GET /v1/blocks`` as the library's :class:`worldgen.blocks.BlockInfo` records."""
+    """``GET /v1/blocks`` as :class:`~voxel_client.BlockInfo` records."""
     out = []
     try:
         for b in data:
@@ -131,7 +135,7 @@ def parse_blocks(data: Any) -> list[BlockInfo]:
 
 
 def parse_column(data: Any) -> ColumnInfo:
-    """``GET .../columns/{x}/{z}`` as the library's :class:`worldgen.world.ColumnInfo`."""
+    """``GET .../columns/{x}/{z}`` as a :class:`~voxel_client.ColumnInfo`."""
     try:
         return ColumnInfo(**data)
     except TypeError as exc:
@@ -158,10 +162,8 @@ class FrameReader:
         offset = 0
         buf = self._buf
         while len(buf) - offset >= FRAME_HEADER_SIZE:
-            if buf[offset : offset + 4] != _FRAME_MAGIC:
-                raise ProtocolError(
-                    "frame.magic", f"expected {_FRAME_MAGIC!r}, got {bytes(buf[offset : offset + 4])!r}"
-                )
+            if buf[offset : offset + 4] != FRAME_MAGIC:
+                raise ProtocolError("frame.magic", f"expected {FRAME_MAGIC!r}, got {bytes(buf[offset : offset + 4])!r}")
             length = int.from_bytes(buf[offset + 4 : offset + 8], "little")
             if length > MAX_FRAME_BYTES:
                 raise ProtocolError("frame.payload_length", f"{length} bytes is more than any chunk mesh")

@@ -5,21 +5,19 @@
     from voxel_client import Client
 
     with Client("http://127.0.0.1:8000", seed="hello") as client:
-        mesh = client.get_mesh(0, 2, 0)                    # worldgen.wire.DecodedMesh (numpy arrays)
+        mesh = client.get_mesh(0, 2, 0)                    # DecodedMesh (numpy arrays)
         blocks = client.get_voxels(0, 2, 0, padding=0)     # uint8[32, 32, 32], indexed [x, y, z]
         for coord, mesh in client.stream_region(0, 2, 0, radius=4):   # every chunk once, nearest first
             ...
 
 :class:`AsyncClient` has the same methods (awaited; streams are async iterators) plus
-:meth:`AsyncClient.session`, the WebSocket that follows a moving position. Meshes are decoded with
-the library's own decoder (:func:`worldgen.wire.decode_mesh`); docs/client.md has the details.
-This package never imports the server.
+:meth:`AsyncClient.session`, the WebSocket that follows a moving position. Payloads are decoded by the
+client's own numpy-only decoder (:mod:`voxel_client.wire`, wire format v1); docs/client.md has the
+details. Its only dependencies are numpy, httpx and websockets: it never imports the server or the
+generator library (``worldgen``).
 """
 
 from __future__ import annotations
-
-from worldgen.coords import ChunkCoord
-from worldgen.wire import DecodedMesh, DecodedSubMesh
 
 from ._async import AsyncChunkStream, AsyncClient
 from ._errors import (
@@ -36,29 +34,41 @@ from ._errors import (
     TooManyStreams,
     TransportError,
 )
-from ._protocol import FrameReader, MeshOptions
+from ._protocol import Ao, FrameReader, Layout, Mesher, MeshOptions
 from ._session import ChunkError, Plan, Session
 from ._sync import ChunkStream, Client
+from ._types import BlockInfo, ChunkCoord, ColumnInfo, RenderClass
+from .wire import DecodedMesh, DecodedSubMesh, DecodedVoxels, DecodeError, Frame, FrameKind
 
 __all__ = [
+    "Ao",
     "AsyncChunkStream",
     "AsyncClient",
     "BadRequest",
+    "BlockInfo",
     "ChunkCoord",
     "ChunkError",
     "ChunkStream",
     "Client",
     "ClientError",
+    "ColumnInfo",
+    "DecodeError",
     "DecodedMesh",
     "DecodedSubMesh",
+    "DecodedVoxels",
+    "Frame",
+    "FrameKind",
     "FrameReader",
     "HTTPStatusError",
+    "Layout",
     "MeshOptions",
+    "Mesher",
     "NotFound",
     "Overloaded",
     "PayloadTooLarge",
     "Plan",
     "ProtocolError",
+    "RenderClass",
     "ServerError",
     "Session",
     "SessionError",

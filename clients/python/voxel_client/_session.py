@@ -14,13 +14,11 @@ from typing import Any
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidStatus
 
-from worldgen.coords import ChunkCoord
-from worldgen.errors import DecodeError
-from worldgen.wire import DecodedMesh, FrameKind, decode_frame
-
 from ._base import coord_of
 from ._errors import ClientError, ProtocolError, SessionError, TransportError
 from ._protocol import MAX_FRAME_BYTES, Direction, MeshOptions, check_mesh, direction_list, region_contains
+from ._types import ChunkCoord
+from .wire import DecodedMesh, DecodeError, FrameKind, decode_frame
 
 __all__ = ["ChunkError", "Plan", "Session"]
 

@@ -10,8 +10,6 @@ from typing import Any
 
 import httpx
 
-from worldgen.coords import ChunkCoord
-
 from ._errors import ProtocolError, TransportError
 from ._protocol import (
     Ao,
@@ -26,6 +24,7 @@ from ._protocol import (
     direction_param,
     world_path,
 )
+from ._types import ChunkCoord
 
 __all__ = ["ClientConfig", "RequestSpec", "StreamSpec", "coord_of", "map_httpx_error"]
 

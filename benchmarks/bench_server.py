@@ -269,7 +269,7 @@ class RawPool:
     """A WorkerPool in its own event loop, kept open across the interleaved rounds."""
 
     def __init__(self, workers: int) -> None:
-        from server.pool import WorkerPool
+        from server.pool.pool import WorkerPool
         from server.settings import Settings
 
         self.loop = asyncio.new_event_loop()
@@ -300,7 +300,7 @@ class RawPool:
     async def _burst(self, seed: str, coords: list[tuple[int, int, int]], concurrency: int) -> dict[str, float]:
         """Build ``coords`` with ``concurrency`` requests outstanding (as many as the HTTP client's
         connections: more than the pool's slots, so the workers never wait)."""
-        from server import worker
+        from server.pool import worker
         from worldgen.seeds import seed_to_int
 
         s = seed_to_int(seed)  # as the server maps the seed text of a URL
@@ -372,9 +372,10 @@ def wrk(
     script: str | None = None,
     env: dict[str, str] | None = None,
     headers: tuple[str, ...] = (),
+    threads: int = 1,
 ) -> dict[str, float]:
     assert WRK is not None
-    cmd = [WRK, "-t1", f"-c{connections}", f"-d{max(1, round(duration))}s", "--latency"]
+    cmd = [WRK, f"-t{threads}", f"-c{connections}", f"-d{max(1, round(duration))}s", "--latency"]
     for h in headers:
         cmd += ["-H", h]
     if script:

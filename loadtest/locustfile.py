@@ -90,7 +90,7 @@ def shared_world(i: int) -> str:
 
 
 def view_region(centre: Coord, radius: int = RADIUS, vradius: int = VRADIUS) -> list[Coord]:
-    """The server's view cylinder (server/ordering.py), nearest first (as the player wants them)."""
+    """The server's view cylinder (server/streaming/ordering.py), nearest first (as the player wants them)."""
     cx, cy, cz = centre
     out = []
     for dx in range(-radius, radius + 1):
@@ -164,21 +164,16 @@ class Walker:
         return [float(self.heading[0]), 0.0, float(self.heading[1])]
 
 
-_plain_content = FastResponse._content
 _zstd = zstandard.ZstdDecompressor()  # one per process: greenlets never decode concurrently
 
 
-def _content(self: FastResponse) -> bytes | None:
-    """geventhttpclient decodes gzip, deflate and br only: add zstd, the coding game clients ask for."""
-    if self.headers is not None and self.headers.get("content-encoding", "").lower() == "zstd":
-        data = self._response.read()
-        self.release()
-        # A 304 carries the coding of the 200 it revalidates, and no body.
-        return bytes(_zstd.decompress(data)) if data else b""
-    return _plain_content(self)  # type: ignore[no-any-return]
-
-
-FastResponse._content = _content  # type: ignore[method-assign]
+def read_body(r: FastResponse) -> bytes:
+    """The whole body of a streamed response, decoded as a game client would (geventhttpclient
+    decodes gzip, deflate and br only; zstd, the coding game clients ask for, is decoded here)."""
+    data = b"".join(r.iter_content(65536, decode_content=False))
+    if data and (r.headers.get("content-encoding") or "").lower() == "zstd":
+        return bytes(_zstd.decompress(data))
+    return data  # a 304 carries the coding of the 200 it revalidates, and no body
 
 
 def mesh_path(world: str, coord: Coord) -> str:
@@ -389,7 +384,10 @@ class HttpPlayer(FastHttpUser):
             RECORD.error(f"GET {name}: {type(exc).__name__}: {str(exc)[:60]}")
 
     def _get(self, coord: Coord, headers: dict[str, str], name: str, etag: str | None) -> None:
-        with self.client.get(mesh_path(self.walker.world, coord), headers=headers, name=name, catch_response=True) as r:
+        path = mesh_path(self.walker.world, coord)
+        # stream=True: the body is read and decoded here (locust would only decode gzip, deflate, br).
+        with self.client.get(path, headers=headers, name=name, catch_response=True, stream=True) as r:
+            read_body(r)
             if r.status_code == 200 or (etag and r.status_code == 304):
                 tag = r.headers.get("etag")
                 if tag:

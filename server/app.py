@@ -15,16 +15,17 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
-from . import heap
-from .cache import ResponseCache
-from .errors import install_error_handlers
-from .fastpath import ChunkFastPath
-from .metrics import Metrics, MetricsMiddleware
-from .pool import WorkerPool
-from .routes import chunks, meta, stream, viewer, ws
-from .service import ChunkService
-from .settings import Settings
-from .shared_cache import SharedCache, SharedCacheMetrics
+from server import heap
+from server.chunks.endpoint import ChunkEndpoint
+from server.core.cache import ResponseCache
+from server.core.service import ChunkService
+from server.core.shared_cache import SharedCache, SharedCacheMetrics
+from server.errors import install_error_handlers
+from server.limits import RequestLimits, RequestLimitsMiddleware
+from server.metrics import Metrics, MetricsMiddleware
+from server.pool.pool import WorkerPool
+from server.routes import chunks, meta, stream, viewer, ws
+from server.settings import Settings
 
 __all__ = ["create_app"]
 
@@ -134,7 +135,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(stream.router)
     app.include_router(ws.router)
     viewer.include_viewer(app)
-    app.add_middleware(ChunkFastPath, service=lambda: getattr(app.state, "chunks", None), metrics=metrics)
+    # Outermost last: RequestLimitsMiddleware -> CORS (if any) -> ChunkEndpoint -> Metrics -> FastAPI.
+    # The chunk endpoint counts its own requests in the latency histogram, so that the many
+    # requests an overloaded server refuses pay for no more layers than they must.
+    app.add_middleware(MetricsMiddleware, metrics=metrics)
+    app.add_middleware(ChunkEndpoint, service=lambda: getattr(app.state, "chunks", None), metrics=metrics)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -143,5 +148,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["*"],
             expose_headers=["ETag", "Retry-After"],
         )
-    app.add_middleware(MetricsMiddleware, metrics=metrics)
+    limits = RequestLimits(
+        request_read_timeout=settings.request_read_timeout,
+        max_header_bytes=settings.max_header_bytes,
+        max_headers=settings.max_headers,
+    )
+    app.add_middleware(RequestLimitsMiddleware, limits=limits)
     return app

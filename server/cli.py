@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import uvicorn
 
-    from .settings import Settings
+    from server.settings import Settings
 
 __all__ = ["build_parser", "main", "uvicorn_config"]
 
@@ -34,35 +34,22 @@ def _add_serve(sub: Any) -> None:
 
 
 def uvicorn_config(settings: Settings) -> uvicorn.Config:
-    """The uvicorn configuration the service runs with (uvloop, httptools with the limits of
-    :mod:`server.limits`; never reload), for ``settings``."""
+    """The uvicorn configuration the service runs with (uvloop, httptools; never reload), for
+    ``settings``: uvicorn's public options only."""
     import uvicorn
 
-    from .app import create_app
-    from .fastpath import DirectChunks
-    from .limits import HttpLimits, guarded_httptools
-    from .logs import log_config
+    from server.app import create_app
+    from server.logs import log_config
 
     app = create_app(settings)
-    # Direct replies bypass the ASGI stack, so also its CORS headers and the access log. With CORS
-    # every chunk request takes the ASGI fast path (cross-origin clients see readable responses,
-    # 503s included); with the access log, or direct replies off, only the early 503s are direct.
-    chunks = lambda: getattr(app.state, "chunks", None)  # noqa: E731 (set in the lifespan)
-    replies = settings.direct_replies and not settings.access_log
-    direct = None if settings.cors_origins else DirectChunks(chunks, app.state.metrics, replies=replies)
-    limits = HttpLimits(
-        request_read_timeout=settings.request_read_timeout,
-        max_header_bytes=settings.max_header_bytes,
-        max_headers=settings.max_headers,
-        write_stall_timeout=settings.stream_send_timeout,
-        direct=direct,
-    )
     return uvicorn.Config(
         app,
         host=settings.host,
         port=settings.port,
         loop="uvloop",
-        http=guarded_httptools(limits),  # httptools with a request read timeout and head limits
+        http="httptools",
+        limit_concurrency=settings.limit_concurrency,
+        backlog=settings.backlog,
         timeout_keep_alive=settings.keep_alive_timeout,
         reload=False,
         ws="auto",
@@ -82,7 +69,7 @@ def uvicorn_config(settings: Settings) -> uvicorn.Config:
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from .settings import Settings
+    from server.settings import Settings
 
     overrides = {
         k: v

@@ -7,6 +7,7 @@ validation error ``field`` names the offending parameter (``"seed"``, ``"cx"``, 
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 
@@ -111,8 +112,14 @@ async def _worldgen_handler(request: Request, exc: Exception) -> JSONResponse:
 
 def unavailable_response(exc: ServiceUnavailable) -> JSONResponse:
     """The 503 for ``exc``, with ``Retry-After`` in whole seconds (at least 1)."""
-    retry = str(max(1, math.ceil(exc.retry_after)))
-    return _error(503, exc.message, None, {"Retry-After": retry})
+    return _unavailable(exc.message, max(1, math.ceil(exc.retry_after)))
+
+
+@functools.lru_cache(maxsize=64)
+def _unavailable(message: str, retry_after: int) -> JSONResponse:
+    # Under overload most answers are these, and their messages and whole-second Retry-After
+    # values are few: each is serialised once (a response can be sent any number of times).
+    return _error(503, message, None, {"Retry-After": str(retry_after)})
 
 
 async def _unavailable_handler(request: Request, exc: Exception) -> JSONResponse:

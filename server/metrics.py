@@ -43,11 +43,6 @@ class Metrics:
         self.pool_ready = Gauge("worldgen_pool_ready", "1 once every worker has warmed up", registry=r)
         self.cache_hits = Counter("worldgen_cache_hits", "Response cache hits", ["kind"], registry=r)
         self.cache_misses = Counter("worldgen_cache_misses", "Response cache misses", ["kind"], registry=r)
-        self.fast_responses = Counter(
-            "worldgen_fastpath_responses",
-            "Chunk responses (200) served by a fast path (direct replies or the ASGI one), without FastAPI routing",
-            registry=r,
-        )
         self.cache_bytes = Gauge("worldgen_cache_bytes", "Bytes held by the response cache", registry=r)
         self.heap_trims = Counter(
             "worldgen_heap_trims", "malloc_trim runs after cache churn (server/heap.py)", registry=r
@@ -64,18 +59,20 @@ class Metrics:
         self.overloaded = Counter(
             "worldgen_overloaded", "Requests refused with 503 because the queue was full", registry=r
         )
-        self.shed_early_total = Counter(
-            "worldgen_http_shed_early",
-            "Chunk requests refused with 503 by the HTTP protocol itself, before any task "
-            "(not in the request latency histogram; also counted in worldgen_overloaded)",
-            ["route"],
-            registry=r,
-        )
         self._children: dict[tuple[int, tuple[str, ...]], Any] = {}
+        self._requests: dict[tuple[str, str, int], Any] = {}
+
+    def observe_request(self, method: str, template: str, status: int, seconds: float) -> None:
+        """One request in the latency histogram, labelled by method, route template and status."""
+        key = (method, template, status)
+        child = self._requests.get(key)
+        if child is None:
+            child = self._requests[key] = self.request_seconds.labels(method, template, str(status))
+        child.observe(seconds)
 
     def child(self, metric: Any, *labels: str) -> Any:
         """``metric.labels(*labels)``, memoised: labels() costs a few us, and the hot paths (cache
-        hits, the fast path, early 503s) would pay it per request; the label sets are few."""
+        hits, bytes served) would pay it per request; the label sets are few."""
         key = (id(metric), labels)
         child = self._children.get(key)
         if child is None:
@@ -102,7 +99,6 @@ class MetricsMiddleware:
     def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
         self.app = app
         self.metrics = metrics
-        self._children: dict[tuple[str, str, int], Any] = {}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -121,10 +117,4 @@ class MetricsMiddleware:
         finally:
             route: Any = scope.get("route")
             template = getattr(route, "path", None) or scope.get("route_template") or "<unmatched>"
-            key = (scope["method"], template, status[0])
-            child = self._children.get(key)
-            if child is None:  # labels() costs a few us; the label sets are few (route templates)
-                child = self._children[key] = self.metrics.request_seconds.labels(
-                    scope["method"], template, str(status[0])
-                )
-            child.observe(time.perf_counter() - start)
+            self.metrics.observe_request(scope["method"], template, status[0], time.perf_counter() - start)

@@ -42,21 +42,20 @@ class Settings(BaseSettings):
     )
     # >>> connection limits (server/limits.py, docs/reliability.md)
     request_read_timeout: float = Field(
-        default=10.0, gt=0, description="Seconds a client has to send a whole request (head and body), else 408"
+        default=10.0, gt=0, description="Seconds from a request's head to the end of its body, else 408"
     )
     keep_alive_timeout: int = Field(default=5, ge=1, description="Seconds an idle keep-alive connection is kept")
     max_header_bytes: int = Field(
         default=32 * 1024, ge=1024, description="Largest request head (target, header names and values), else 431"
     )
     max_headers: int = Field(default=100, ge=8, description="Most request headers, else 431")
-    # <<< connection limits
-    direct_replies: bool = Field(
-        default=True,
-        description=(
-            "Chunk GETs are answered by the HTTP protocol itself, without an ASGI request cycle "
-            "(server.fastpath.DirectChunks; off with CORS or the access log)"
-        ),
+    limit_concurrency: int | None = Field(
+        default=None,
+        ge=1,
+        description="uvicorn's limit_concurrency: connections plus tasks beyond which requests get 503 (none)",
     )
+    backlog: int = Field(default=2048, ge=1, description="uvicorn's listen backlog")
+    # <<< connection limits
 
     # -- pool ---------------------------------------------------------------------------------
     workers: int = Field(default_factory=_default_workers, ge=1, le=256, description="Pool processes")
@@ -144,7 +143,7 @@ class Settings(BaseSettings):
     )
     # <<< stream/WS limits
 
-    # -- shared cache (server/shared_cache.py; see docs/deploy.md) ------------------------------
+    # -- shared cache (server/core/shared_cache.py; see docs/deploy.md) ------------------------------
     redis_url: str | None = Field(
         default=None, description="Redis URL of the cache shared by replicas, e.g. redis://redis:6379/0 (none: off)"
     )

@@ -29,7 +29,7 @@ import pytest
 import uvicorn
 
 from server.cli import uvicorn_config
-from server.pool import WorkerPool
+from server.pool.pool import WorkerPool
 from server.settings import Settings
 
 __all__ = ["RunningServer", "free_port", "ready_pool", "server", "start_server"]

@@ -24,10 +24,10 @@ from hypothesis import strategies as st
 from server_fixtures import RunningServer, server  # noqa: F401  (pytest fixture)
 
 from server.routes.ws import Close, Position, ProtocolError, parse_message
-from server.service import MeshOptions
 from server.settings import Settings
 from worldgen.errors import DecodeError
 from worldgen.meshing import mesh_chunk
+from worldgen.options import MeshOptions
 from worldgen.wire import decode_frame, decode_frames, decode_mesh, decode_voxels, encode_mesh, encode_voxels
 
 _SMALL = np.zeros((34, 34, 34), np.uint8)

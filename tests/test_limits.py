@@ -1,6 +1,7 @@
-"""Connection and request limits on a real uvicorn (server/limits.py and the settings they read):
-slowloris and idle sockets, request head size, slow bodies, clients that never read, the
-WebSocket protocol-level size cap, and the response cache's byte budget.
+"""Request limits on a real uvicorn (server/limits.py and the settings they read): request head
+size, slow bodies, the WebSocket protocol-level size cap, and the response cache's byte budget.
+Slow heads, idle sockets and clients that never read are nginx's in the deployed stack
+(tests/test_nginx_limits.py).
 
 Per-request bounds proven elsewhere (see docs/reliability.md): radius, coordinates, options and the
 POST body size in tests/test_server_stream_http.py and tests/test_server_errors.py, the WS message
@@ -11,7 +12,6 @@ both, the queue budget (503 at once) in tests/test_server_overload.py and tests/
 from __future__ import annotations
 
 import json
-import select
 import socket
 import time
 from collections.abc import Iterator
@@ -69,48 +69,10 @@ def _status(data: bytes) -> int:
     return int(data.split(b" ", 2)[1]) if data.startswith(b"HTTP/1.1 ") else 0
 
 
-def test_slowloris_sockets_cannot_hold_the_server(srv: RunningServer) -> None:
-    """64 sockets each send a request one byte every 50 ms. A normal client is served meanwhile;
-    every slow socket is answered 408 and closed once the read timeout has passed."""
-    request = b"GET /v1/info HTTP/1.1\r\nHost: x\r\nUser-Agent: " + b"s" * 200 + b"\r\n\r\n"
-    socks = [socket.create_connection(_addr(srv)) for _ in range(64)]
-    answers: dict[int, bytes] = {}
-    opened = time.monotonic()
-    served_in = None
-    try:
-        i = 0
-        while len(answers) < len(socks) and time.monotonic() - opened < READ_TIMEOUT + 3:
-            readable, _, _ = select.select(socks, [], [], 0)
-            for s in readable:
-                if s.fileno() not in answers:
-                    answers[s.fileno()] = _read_until_closed(s, 2)[0]
-            for s in socks:
-                if s.fileno() not in answers:
-                    s.send(request[i : i + 1])
-            i += 1
-            if served_in is None and time.monotonic() - opened > READ_TIMEOUT / 2:
-                t0 = time.monotonic()
-                assert httpx.get(srv.url + "/v1/info", timeout=5).status_code == 200
-                served_in = time.monotonic() - t0
-            time.sleep(0.05)
-        closed_after = time.monotonic() - opened
-    finally:
-        for s in socks:
-            s.close()
-    assert i < len(request)  # none of them ever finished its request
-    assert len(answers) == len(socks), f"{len(socks) - len(answers)} slow sockets still open"
-    assert all(_status(a) == 408 for a in answers.values()), set(answers.values())
-    assert closed_after < READ_TIMEOUT + 2, closed_after
-    assert served_in is not None and served_in < 2.0, served_in
-    assert wait_until(lambda: _connections(srv) == 0, 2), _connections(srv)
-
-
-def test_idle_socket_gets_408_and_idle_keep_alive_is_closed(srv: RunningServer) -> None:
-    with socket.create_connection(_addr(srv)) as s:  # connects, sends nothing
-        data, waited = _read_until_closed(s, 5)
-    assert _status(data) == 408 and b'"detail"' in data
-    assert READ_TIMEOUT - 0.2 < waited < READ_TIMEOUT + 1.5, waited
-    with socket.create_connection(_addr(srv)) as s:  # one request, then idle: keep-alive timeout
+def test_an_idle_keep_alive_connection_is_closed(srv: RunningServer) -> None:
+    """uvicorn's keep-alive timeout (``keep_alive_timeout``): after a response, an idle connection
+    is closed."""
+    with socket.create_connection(_addr(srv)) as s:
         s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
         data, waited = _read_until_closed(s, 5)
     assert _status(data) == 200 and data.count(b"HTTP/1.1") == 1
@@ -147,11 +109,6 @@ def test_request_head_limits(srv: RunningServer) -> None:
     assert _status(_send_head(srv, url)) == 431
     many = b"GET /healthz HTTP/1.1\r\nHost: x\r\n" + b"".join(b"X-%d: 1\r\n" % i for i in range(150)) + b"\r\n"
     assert _status(_send_head(srv, many)) == 431
-    # A header that never ends: httptools would buffer it all; refused after about the limit.
-    endless = b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Pad: " + b"a" * (8 << 20)
-    reply = _send_head(srv, endless)
-    assert _status(reply) == 431, reply[:100]
-    assert b"larger than" in reply
     assert wait_until(lambda: _connections(srv) == 0, 2)
 
 
@@ -164,25 +121,6 @@ def test_a_body_sent_too_slowly_gets_408(srv: RunningServer) -> None:
         data, waited = _read_until_closed(s, 5)
     assert _status(data) == 408
     assert waited < READ_TIMEOUT + 1.5
-
-
-def test_a_client_that_never_reads_its_responses_is_dropped(srv: RunningServer) -> None:
-    """Pipelined requests for a large mesh, never read: once the socket buffers are full the
-    server's write blocks; after the write stall timeout (1 s here) the connection is dropped."""
-    path = "/v1/worlds/stall/chunks/3/0/3/mesh?layout=standard"  # about 1 MB
-    body = httpx.get(srv.url + path, timeout=30).content  # cached from now on
-    assert len(body) > 500_000
-    count = 32  # 32 MB of responses: far more than the kernel buffers hold
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        s.connect(_addr(srv))
-        request = f"GET {path} HTTP/1.1\r\nHost: x\r\n\r\n".encode()
-        s.sendall(request * count)
-        assert wait_until(lambda: _connections(srv) >= 1, 2)
-        t0 = time.monotonic()
-        assert wait_until(lambda: _connections(srv) == 0, STALL + 5), "the stalled connection is still open"
-        assert time.monotonic() - t0 > STALL - 0.2
-    assert httpx.get(srv.url + "/healthz", timeout=5).status_code == 200
 
 
 def test_a_websocket_outlives_the_read_timeout_and_the_protocol_caps_message_size(srv: RunningServer) -> None:

@@ -1,4 +1,4 @@
-"""Properties of the streaming order (server/ordering.py): pure, no server."""
+"""Properties of the streaming order (server/streaming/ordering.py): pure, no server."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from server.ordering import (
+from server.streaming.ordering import (
     DIRECTION_WEIGHT,
     Region,
     normalise_direction,

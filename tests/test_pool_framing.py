@@ -6,9 +6,8 @@ from __future__ import annotations
 import asyncio
 import random
 
+import pool_jobs
 from server_fixtures import ready_pool
-
-from server import worker
 
 MIB = 1 << 20
 
@@ -21,14 +20,14 @@ def test_results_of_every_size_arrive_intact() -> None:
     async def go() -> None:
         async with ready_pool(2, queue_limit=1000, job_timeout=120.0) as pool:
             results = await asyncio.gather(
-                *(pool.run(("bytes", i), worker.bytes_job, n, i) for i, n in enumerate(sizes))
+                *(pool.run(("bytes", i), pool_jobs.bytes_job, n, i) for i, n in enumerate(sizes))
             )
             for i, (n, (data, timings)) in enumerate(zip(sizes, results, strict=True)):
                 assert len(data) == n, (i, n, len(data))
-                assert data == worker.pattern(n, i), i
+                assert data == pool_jobs.pattern(n, i), i
                 assert timings == ()
             # and the pool still works afterwards (buffers shrunk back, nothing left over)
-            data, _ = await pool.run("after", worker.bytes_job, 1000, 99)
-            assert data == worker.pattern(1000, 99)
+            data, _ = await pool.run("after", pool_jobs.bytes_job, 1000, 99)
+            assert data == pool_jobs.pattern(1000, 99)
 
     asyncio.run(go())

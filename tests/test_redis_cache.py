@@ -1,4 +1,4 @@
-"""The shared Redis cache (server/shared_cache.py) against a REAL redis-server on loopback.
+"""The shared Redis cache (server/core/shared_cache.py) against a REAL redis-server on loopback.
 
 Each test that needs Redis gets its own redis-server (random free port, no persistence, daemonized
 with a pidfile) and stops it at the end whatever happens. Outages are real: the process is killed
@@ -25,7 +25,7 @@ import redis
 from prometheus_client import CollectorRegistry
 from server_fixtures import RunningServer, free_port, start_server
 
-from server.shared_cache import BreakerState, CircuitBreaker, SharedCache, SharedCacheMetrics
+from server.core.shared_cache import BreakerState, CircuitBreaker, SharedCache, SharedCacheMetrics
 from worldgen import World
 
 pytestmark = [

@@ -38,7 +38,7 @@ def _cors_headers(r: httpx.Response) -> dict[str, str]:
 def test_no_cors_headers_by_default(server: RunningServer) -> None:  # noqa: F811
     assert server.settings.cors_origins == []
     with httpx.Client(timeout=30) as client:
-        for path in ("/v1/info", CHUNK, CHUNK):  # the second chunk request is a fast-path cache hit
+        for path in ("/v1/info", CHUNK, CHUNK):  # the second chunk request is a cache hit
             r = client.get(server.url + path, headers={"Origin": ALLOWED})
             assert r.status_code == 200
             assert _cors_headers(r) == {}, path

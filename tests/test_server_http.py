@@ -6,11 +6,12 @@ from __future__ import annotations
 import asyncio
 import gzip
 import json
-from collections.abc import Iterator
+from typing import Any
 
 import httpx
 import pytest
 import zstandard
+from fastapi.middleware.asyncexitstack import AsyncExitStackMiddleware
 from server_fixtures import RunningServer, server  # noqa: F401  (pytest fixture)
 
 from worldgen import World, wire
@@ -206,135 +207,131 @@ def test_metrics(server: RunningServer, client: httpx.Client) -> None:  # noqa: 
     assert "/v1/worlds/hello" not in text  # routes are labelled by template, never by raw path
 
 
-def _fast_responses(client: httpx.Client, server: RunningServer) -> float:  # noqa: F811
-    for line in client.get(f"{server.url}/metrics").text.splitlines():
-        if line.startswith("worldgen_fastpath_responses_total "):
-            return float(line.split()[1])
-    raise AssertionError("no fast-path metric")
-
-
 def _get_raw(client: httpx.Client, url: str, headers: dict[str, str]) -> tuple[int, dict[str, str], bytes]:
     with client.stream("GET", url, headers=headers) as r:
         body = b"".join(r.iter_raw())
         return r.status_code, {k: v for k, v in r.headers.items() if k != "date"}, body
 
 
+def _via_router(
+    server: RunningServer, path: str, query: bytes, headers: dict[str, str]  # noqa: F811
+) -> tuple[int, dict[str, str], bytes]:
+    """The same request handed straight to FastAPI's router (no ChunkEndpoint middleware in front),
+    on the server's own event loop (the pool lives there)."""
+    sent: list[dict[str, Any]] = []
+
+    async def call() -> None:
+        scope = {
+            "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "GET", "scheme": "http",
+            "path": path, "raw_path": path.encode(), "query_string": query, "root_path": "",
+            "headers": [(k.encode(), v.encode()) for k, v in headers.items()],
+            "server": ("127.0.0.1", 80), "client": ("127.0.0.1", 1), "app": server.app, "state": {},
+        }
+        requests = [{"type": "http.request", "body": b"", "more_body": False}]
+
+        async def receive() -> dict[str, Any]:
+            if requests:
+                return requests.pop()
+            await asyncio.Event().wait()
+            raise AssertionError
+
+        async def send(message: dict[str, Any]) -> None:
+            sent.append(message)
+
+        # FastAPI's own stack below the user middleware: its exit stack, then the router.
+        await AsyncExitStackMiddleware(server.app.router)(scope, receive, send)
+
+    asyncio.run_coroutine_threadsafe(call(), server.app.state.pool.loop).result(60)
+    start = sent[0]
+    got = {k.decode(): v.decode() for k, v in start["headers"]}
+    return start["status"], got, b"".join(m.get("body", b"") for m in sent[1:])
+
+
 @pytest.mark.parametrize(
     ("query", "kind", "encoding"),
     [
         ("", "mesh", "identity"),
-        ("?layout=standard&ao=3&mesher=greedy", "mesh", "gzip"),
-        ("?ao=4", "mesh", "zstd"),
-        ("?padding=0", "voxels", "identity"),
+        ("layout=standard&ao=3&mesher=greedy", "mesh", "gzip"),
+        ("ao=4", "mesh", "zstd"),
+        ("padding=0", "voxels", "identity"),
         ("", "voxels", "zstd"),
+        ("ao=5", "mesh", "identity"),
     ],
 )
-@pytest.mark.parametrize("first", ["routes", "fast path"])
-def test_fast_path_equals_the_routes(
-    server: RunningServer, client: httpx.Client, query: str, kind: str, encoding: str, first: str  # noqa: F811
+def test_the_documented_routes_hand_requests_to_the_same_endpoint(
+    server: RunningServer, client: httpx.Client, query: str, kind: str, encoding: str  # noqa: F811
 ) -> None:
-    url = f"{server.url}/v1/worlds/fast-{kind}-{encoding}-{first}/chunks/1/0/-1/{kind}{query}"
-    # An extra query parameter is ignored by the routes but makes the fast path step aside.
-    via_routes = url + ("&" if "?" in url else "?") + "via=routes"
+    """The FastAPI routes (what the OpenAPI schema describes) answer exactly as the endpoint in front
+    of them: same status, headers and bytes, miss or hit, 422 included."""
+    path = f"/v1/worlds/routes-{kind}-{encoding}/chunks/1/0/-1/{kind}"
     headers = {"accept-encoding": encoding}
-    order = [via_routes, url] if first == "routes" else [url, via_routes]
-    before = _fast_responses(client, server)
-    miss = _get_raw(client, order[0], headers)  # builds and compresses
-    hit = _get_raw(client, order[1], headers)  # from the cache
-    assert _fast_responses(client, server) == before + 1
-    assert miss[0] == hit[0] == 200
-    assert miss == hit
-    # Conditional requests agree too.
-    for u in (url, via_routes):
-        r304 = client.get(u, headers={**headers, "if-none-match": hit[1]["etag"]})
-        assert r304.status_code == 304 and r304.headers["etag"] == hit[1]["etag"]
+    routed = _via_router(server, path, query.encode(), headers)  # a miss: built through the route
+    direct = _get_raw(client, server.url + path + ("?" + query if query else ""), headers)
+    assert routed[0] == direct[0] in (200, 422)
+    assert routed[1] == direct[1]
+    assert routed[2] == direct[2]
 
 
-def test_unusual_requests_fall_through_to_the_routes(server: RunningServer, client: httpx.Client) -> None:  # noqa: F811
-    url = mesh_url(server, COORDS[0])
-    client.get(url, headers=IDENTITY)
-    before = _fast_responses(client, server)
-    assert client.get(url + "?unknown=1", headers=IDENTITY).status_code == 200
-    assert client.get(url + "?layout=compact&layout=compact", headers=IDENTITY).status_code == 200
-    assert client.get(url + "?ao=5", headers=IDENTITY).status_code == 422
-    assert client.get(mesh_url(server, (0, 99, 0)), headers=IDENTITY).status_code == 422
-    assert _fast_responses(client, server) == before
+CANONICAL = "/v1/worlds/hello/chunks/1/0/0/mesh"
 
 
-@pytest.fixture(scope="module")
-def asgi_server() -> Iterator[RunningServer]:
-    """A second server with direct replies off: chunk GETs take the ASGI fast path."""
-    from server_fixtures import start_server
+@pytest.mark.parametrize(
+    ("path", "field"),
+    [
+        ("/v1/worlds/hello/chunks/1.0/0/0/mesh", "cx"),
+        ("/v1/worlds/hello/chunks/1_000/0/0/mesh", "cx"),
+        ("/v1/worlds/hello/chunks/%20%201/0/0/mesh", "cx"),
+        ("/v1/worlds/hello/chunks/+1/0/0/mesh", "cx"),
+        ("/v1/worlds/hello/chunks/01/0/0/mesh", "cx"),
+        ("/v1/worlds/hello/chunks/1/-0/0/mesh", "cy"),
+        ("/v1/worlds/hello/chunks/1/0/0x1/mesh", "cz"),
+        ("/v1/worlds/%ff/chunks/1/0/0/mesh", "seed"),
+        ("/v1/worlds/%fe/chunks/1/0/0/voxels", "seed"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?ao=4&ao=4", "ao"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?layout=compact&layout=compact", "layout"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?ao=%204", "ao"),
+        ("/v1/worlds/hello/chunks/1/0/0/voxels?padding=01", "padding"),
+    ],
+)
+def test_a_chunk_has_one_url(client: httpx.Client, server: RunningServer, path: str, field: str) -> None:  # noqa: F811
+    r = client.get(server.url + path)
+    assert r.status_code == 422, (path, r.status_code)
+    assert r.json()["field"] == field
 
-    with start_server(workers=1, direct_replies=False) as running:
-        yield running
+
+def test_unknown_query_parameters_are_ignored(client: httpx.Client, server: RunningServer) -> None:  # noqa: F811
+    plain = client.get(server.url + CANONICAL, headers=IDENTITY)
+    extra = client.get(server.url + CANONICAL + "?v=2&cache=bust", headers=IDENTITY)
+    assert plain.status_code == extra.status_code == 200
+    assert plain.headers["etag"] == extra.headers["etag"] and plain.content == extra.content
 
 
-def _metric_count(client: httpx.Client, url: str, prefix: str) -> float:
-    lines = client.get(f"{url}/metrics").text.splitlines()
-    return sum(float(line.split()[-1]) for line in lines if line.startswith(prefix))
-
-
-def test_direct_replies_equal_the_asgi_fast_path(
-    server: RunningServer, asgi_server: RunningServer, client: httpx.Client  # noqa: F811
-) -> None:
-    """The protocol's direct replies (the shared server) and the ASGI fast path (direct replies off)
-    answer every kind of chunk request with the same status, headers (but the date) and bytes: a
-    miss, a hit, each content coding, 304 and a failed condition, HEAD, a route's 422 and an
-    unusual query (both left to the routes); and both count the request in the latency histogram."""
-    paths = [
-        "/v1/worlds/direct/chunks/0/0/0/mesh",
-        "/v1/worlds/direct/chunks/0/0/0/mesh",  # now a hit
-        "/v1/worlds/direct/chunks/2/0/1/mesh?layout=standard&ao=3&mesher=greedy",
-        "/v1/worlds/direct/chunks/2/0/1/voxels?padding=0",
-        "/v1/worlds/direct/chunks/0/9/0/voxels",  # sky: the constant fast path in the worker
-        "/v1/worlds/direct/chunks/0/99/0/mesh",  # 422 from the routes
-        "/v1/worlds/direct/chunks/0/0/0/mesh?ao=5",  # 422 from the routes
-        "/v1/worlds/direct/chunks/0/0/0/mesh?extra=1",  # 200 from the routes
-    ]
-    direct = server.server.config.http.limits.direct  # type: ignore[union-attr]
-    refusals_only = asgi_server.server.config.http.limits.direct  # type: ignore[union-attr]
-    replies = (direct.replies, refusals_only.replies)
-    count = "worldgen_http_request_duration_seconds_count{"
-    for base in (server.url, asgi_server.url):
-        assert httpx.get(base + "/readyz", timeout=60).status_code == 200
-    before = {u: _metric_count(client, u, count) for u in (server.url, asgi_server.url)}
-    requests = 0
-    bases = (server.url, asgi_server.url)
-    for path in paths:
-        for encoding in ("identity", "gzip", "zstd"):
-            got = [_get_raw(client, base + path, {"accept-encoding": encoding}) for base in bases]
-            assert got[0] == got[1], (path, encoding, got[0][:2], got[1][:2])
-            requests += 1
-            status, headers, _ = got[0]
-            if status != 200:
-                continue
-            for cond, want in ((headers["etag"], 304), ('"other"', 200)):
-                h = {"accept-encoding": encoding, "if-none-match": cond}
-                got = [_get_raw(client, base + path, h) for base in bases]
-                assert got[0] == got[1] and got[0][0] == want, (path, encoding, cond)
-                requests += 1
-            heads = [client.head(base + path, headers={"accept-encoding": encoding}) for base in bases]
-            assert heads[0].status_code == heads[1].status_code
-            requests += 1
-    for u in (server.url, asgi_server.url):
-        assert _metric_count(client, u, count) - before[u] >= requests  # (+ the /metrics scrapes)
-    # The GETs of the 5 fast-path paths (3 codings x plain, 304, failed condition) were answered
-    # directly by one server, none by the other (HEAD and the last 3 paths go to the routes).
-    assert direct.replies - replies[0] == 5 * 3 * 3 and refusals_only.replies == replies[1] == 0
+@pytest.mark.parametrize("encoding", ["identity", "zstd"])
+def test_head_has_the_get_headers_and_no_body(client: httpx.Client, server: RunningServer, encoding: str) -> None:  # noqa: F811
+    for path in (CANONICAL, "/v1/worlds/hello/chunks/1/0/0/voxels?padding=0"):
+        get = client.get(server.url + path, headers={"accept-encoding": encoding})
+        head = client.head(server.url + path, headers={"accept-encoding": encoding})
+        assert head.status_code == 200 and head.content == b""
+        drop = {"date"}
+        assert {k: v for k, v in head.headers.items() if k not in drop} == {
+            k: v for k, v in get.headers.items() if k not in drop
+        }
+        conditional = {"accept-encoding": encoding, "if-none-match": get.headers["etag"]}
+        cond = client.head(server.url + path, headers=conditional)
+        assert cond.status_code == 304
 
 
 def test_a_client_that_leaves_withdraws_its_queued_build() -> None:
-    """A chunk miss answered directly is a task waiting on the pool; the client closing its
-    connection cancels it, and a queued job nobody waits for any more is dropped before a worker
-    gets it (with the ASGI path the request would run on and build it anyway)."""
+    """A chunk miss waits on the pool; the client closing its connection cancels the wait
+    (ChunkEndpoint watches for the disconnect), and a queued job nobody waits for any more is
+    dropped before a worker gets it."""
     import socket
     import time
 
     from server_fixtures import start_server
 
-    from server.service import MeshOptions
     from worldgen.coords import ChunkCoord
+    from worldgen.options import MeshOptions
     from worldgen.seeds import seed_to_int
 
     with start_server(workers=1, queue_limit=4, build_delay=2.0) as running:

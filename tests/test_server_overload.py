@@ -114,10 +114,10 @@ def _get(path: str) -> bytes:
     return f"GET {path} HTTP/1.1\r\nhost: t\r\naccept-encoding: identity\r\n\r\n".encode()
 
 
-def test_full_queue_sheds_in_the_protocol_keeps_the_connection_and_serves_hits(tiny: Tiny) -> None:
-    """With the queue full, a new miss is refused by the HTTP protocol itself (no ASGI request), as
-    the usual 503 would be; the connection stays usable, pipelined requests keep their order, and
-    cached chunks and requests joining a build in flight are still served."""
+def test_full_queue_refuses_misses_keeps_the_connection_and_serves_hits(tiny: Tiny) -> None:
+    """With the queue full, a new miss is refused at once with the app's 503; the connection stays
+    usable, pipelined requests keep their order, and cached chunks and requests joining a build in
+    flight are still served."""
     running, _ = tiny
     url = running.url
     cached = "/v1/worlds/shed/chunks/9/0/9/mesh"
@@ -130,7 +130,6 @@ def test_full_queue_sheds_in_the_protocol_keeps_the_connection_and_serves_hits(t
             await asyncio.sleep(0.3)
             port = int(url.rsplit(":", 1)[1])
             with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
-                before = metric(url, "worldgen_http_shed_early_total", MESH_ROUTE_LABEL)
                 (status, headers, body), = _raw(s, _get("/v1/worlds/shed/chunks/5/0/0/mesh"), 1)
                 assert status == 503 and int(headers["retry-after"]) >= 1, (status, headers)
                 assert set(headers) == {"content-type", "content-length", "retry-after", "date"}
@@ -139,8 +138,6 @@ def test_full_queue_sheds_in_the_protocol_keeps_the_connection_and_serves_hits(t
                 assert json.loads(body)["field"] is None and "queue" in detail
                 # The app's 503 for the same refusal, byte for byte (server.errors).
                 assert body == unavailable_response(Overloaded(detail, int(headers["retry-after"]))).body
-                after = metric(url, "worldgen_http_shed_early_total", MESH_ROUTE_LABEL)
-                assert after == before + 1, "refused by the protocol, not by the app"
                 # Same connection: a hit, then pipelined (a refused miss, a hit, /healthz) in order.
                 ((status, _, hit),) = _raw(s, _get(cached), 1)
                 assert status == 200 and hit == library_mesh("shed", ChunkCoord(9, 0, 9))
@@ -151,17 +148,14 @@ def test_full_queue_sheds_in_the_protocol_keeps_the_connection_and_serves_hits(t
     assert asyncio.run(fill()) == [200, 200, 200]
 
 
-def test_a_burst_is_shed_by_the_protocol_not_let_through_to_the_app(tiny: Tiny) -> None:
-    """Requests whose heads arrive in one loop iteration are decided before any of their tasks run:
-    the misses let through are counted until they reach the service, so a burst larger than the
-    queue is refused early (without the count every one would pass the check and the app would
-    refuse them at full cost)."""
+def test_a_burst_larger_than_the_queue_is_refused_not_queued(tiny: Tiny) -> None:
+    """Requests whose heads arrive in one loop iteration: those that fit in the queue are built,
+    every other one is refused at once (nothing is queued beyond the capacity)."""
     running, _ = tiny
     port = int(running.url.rsplit(":", 1)[1])
     n = 24  # capacity is 3 (1 worker x 2 slots + a queue of 1)
     socks = [socket.create_connection(("127.0.0.1", port), timeout=30) for _ in range(n)]
     try:
-        early0 = metric(running.url, "worldgen_http_shed_early_total", MESH_ROUTE_LABEL)
         refused0 = metric(running.url, "worldgen_overloaded_total")
         for i, s in enumerate(socks):
             s.sendall(_get(f"/v1/worlds/burst/chunks/{i}/0/0/mesh"))
@@ -169,7 +163,5 @@ def test_a_burst_is_shed_by_the_protocol_not_let_through_to_the_app(tiny: Tiny) 
     finally:
         for s in socks:
             s.close()
-    early = metric(running.url, "worldgen_http_shed_early_total", MESH_ROUTE_LABEL) - early0
     refused = metric(running.url, "worldgen_overloaded_total") - refused0
     assert statuses.count(200) <= 3 + 1 and statuses.count(503) == refused >= n - 4, statuses
-    assert early >= refused - 1, f"{early} of {refused} refusals were early"

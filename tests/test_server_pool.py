@@ -8,12 +8,13 @@ import time
 from collections.abc import Coroutine, Iterator
 from typing import Any, TypeVar
 
+import pool_jobs
 import pytest
 from server_fixtures import ready_pool
 
-from server import worker
 from server.errors import BuildTimeout, Overloaded, WorkerCrashed
-from server.pool import WorkerPool
+from server.pool import worker
+from server.pool.pool import WorkerPool
 from worldgen.errors import CoordinateError
 
 T = TypeVar("T")
@@ -62,13 +63,13 @@ def test_every_worker_ran_its_initializer(h: Harness) -> None:
 
 def _slow_state(seconds: float) -> tuple[int, bool]:
     time.sleep(seconds)
-    return worker.warm_state()
+    return pool_jobs.warm_state()
 
 
 def test_single_flight_shares_one_job(h: Harness) -> None:
     async def go() -> list[Any]:
         before = h.pool.submitted
-        results = await asyncio.gather(*(h.pool.run("same", worker.sleep_job, 0.2) for _ in range(5)))
+        results = await asyncio.gather(*(h.pool.run("same", pool_jobs.sleep_job, 0.2) for _ in range(5)))
         assert h.pool.submitted == before + 1
         return results
 
@@ -78,16 +79,16 @@ def test_single_flight_shares_one_job(h: Harness) -> None:
 def test_full_queue_refuses_at_once(h: Harness) -> None:
     async def go() -> None:
         n = h.pool.slots + h.pool.queue_limit
-        jobs = [asyncio.ensure_future(h.pool.run(("q", i), worker.sleep_job, 0.5)) for i in range(n)]
+        jobs = [asyncio.ensure_future(h.pool.run(("q", i), pool_jobs.sleep_job, 0.5)) for i in range(n)]
         await asyncio.sleep(0.05)
         assert h.pool.running() == h.pool.slots and h.pool.queue_depth() == h.pool.queue_limit
         t0 = time.monotonic()
         with pytest.raises(Overloaded) as info:
-            await h.pool.run(("q", 99), worker.sleep_job, 0.5)
+            await h.pool.run(("q", 99), pool_jobs.sleep_job, 0.5)
         assert time.monotonic() - t0 < 0.5  # at once (generous: a loaded machine)
         assert info.value.retry_after >= 1
         # Joining a job already queued is not refused.
-        joined = asyncio.ensure_future(h.pool.run(("q", n - 1), worker.sleep_job, 0.5))
+        joined = asyncio.ensure_future(h.pool.run(("q", n - 1), pool_jobs.sleep_job, 0.5))
         await asyncio.gather(*jobs, joined)
 
     h.run(go())
@@ -96,11 +97,11 @@ def test_full_queue_refuses_at_once(h: Harness) -> None:
 def test_cancelled_waiter_drops_its_queued_job(h: Harness) -> None:
     async def go() -> None:
         slots = h.pool.slots
-        busy = [asyncio.ensure_future(h.pool.run(("busy", i), worker.sleep_job, 0.4)) for i in range(slots)]
+        busy = [asyncio.ensure_future(h.pool.run(("busy", i), pool_jobs.sleep_job, 0.4)) for i in range(slots)]
         await asyncio.sleep(0.05)
-        queued = asyncio.ensure_future(h.pool.run("dropme", worker.sleep_job, 0.4))
-        shared_a = asyncio.ensure_future(h.pool.run("shared", worker.sleep_job, 0.1))
-        shared_b = asyncio.ensure_future(h.pool.run("shared", worker.sleep_job, 0.1))
+        queued = asyncio.ensure_future(h.pool.run("dropme", pool_jobs.sleep_job, 0.4))
+        shared_a = asyncio.ensure_future(h.pool.run("shared", pool_jobs.sleep_job, 0.1))
+        shared_b = asyncio.ensure_future(h.pool.run("shared", pool_jobs.sleep_job, 0.1))
         await asyncio.sleep(0.05)
         assert h.pool.queue_depth() == 2
         queued.cancel()
@@ -128,7 +129,7 @@ def test_job_timeout_fails_the_job_and_replaces_its_worker(h: Harness) -> None:
     try:
         t0 = time.monotonic()
         with pytest.raises(BuildTimeout):
-            h.run(pool.run("slow", worker.sleep_job, 30.0))
+            h.run(pool.run("slow", pool_jobs.sleep_job, 30.0))
         assert time.monotonic() - t0 < 3.0  # the 0.3 s timeout, not the 30 s job
     finally:
         pool.job_timeout = old
@@ -139,19 +140,19 @@ def test_job_timeout_fails_the_job_and_replaces_its_worker(h: Harness) -> None:
 
     h.run(replaced())  # the stuck worker was killed and a fresh one warmed up
     assert pool.restarts == before + 1
-    assert h.run(pool.run("after-timeout", worker.sleep_job, 0.0)) == (b"", ())
+    assert h.run(pool.run("after-timeout", pool_jobs.sleep_job, 0.0)) == (b"", ())
 
 
 def test_a_job_timing_out_in_the_second_slot_does_not_kill_the_running_one(h: Harness) -> None:
     async def go() -> None:
         pool = h.pool
         before = pool.restarts
-        running = [asyncio.ensure_future(pool.run(("long", i), worker.sleep_job, 1.0)) for i in range(pool.workers)]
+        running = [asyncio.ensure_future(pool.run(("long", i), pool_jobs.sleep_job, 1.0)) for i in range(pool.workers)]
         await asyncio.sleep(0.1)
         old, pool.job_timeout = pool.job_timeout, 0.3  # only the jobs queued from now on
         try:
             waiting = [
-                asyncio.ensure_future(pool.run(("short", i), worker.sleep_job, 0.0)) for i in range(pool.workers)
+                asyncio.ensure_future(pool.run(("short", i), pool_jobs.sleep_job, 0.0)) for i in range(pool.workers)
             ]
             await asyncio.sleep(0.05)
             assert pool.running() == 2 * pool.workers  # the second ones wait in the workers' second slots
@@ -170,14 +171,14 @@ def test_dead_worker_restarts_the_pool(h: Harness) -> None:
     async def go() -> None:
         pool = h.pool
         before = pool.restarts
-        innocent = asyncio.ensure_future(pool.run("innocent", worker.sleep_job, 0.5))
+        innocent = asyncio.ensure_future(pool.run("innocent", pool_jobs.sleep_job, 0.5))
         await asyncio.sleep(0.05)
         with pytest.raises(WorkerCrashed):
-            await pool.run("poison", worker.crash_job)
+            await pool.run("poison", pool_jobs.crash_job)
         assert pool.restarts == before + 2  # crashed, retried once, crashed again
         assert await innocent == (b"", ())  # the other worker was not disturbed
         await h.wait_ready()
-        assert await pool.run("after-crash", worker.sleep_job, 0.0) == (b"", ())
+        assert await pool.run("after-crash", pool_jobs.sleep_job, 0.0) == (b"", ())
 
     h.run(go())
 
@@ -194,7 +195,7 @@ def test_workers_dying_during_warm_up_back_off_and_jobs_do_not_hang() -> None:
         try:
             t0 = time.monotonic()
             with pytest.raises(BuildTimeout):
-                await pool.run("never", worker.sleep_job, 0.0)
+                await pool.run("never", pool_jobs.sleep_job, 0.0)
             assert time.monotonic() - t0 < 5.0  # the 1 s timeout, give or take a loaded machine
             deadline = time.monotonic() + 60
             while pool.restarts == 0 and time.monotonic() < deadline:
@@ -202,10 +203,12 @@ def test_workers_dying_during_warm_up_back_off_and_jobs_do_not_hang() -> None:
             first = pool.restarts
             assert first >= 1
             # No worker is ready, yet the queue stays bounded: past capacity, 503 at once.
-            held = [asyncio.ensure_future(pool.run(("held", i), worker.sleep_job, 0.0)) for i in range(pool.capacity)]
+            held = [
+                asyncio.ensure_future(pool.run(("held", i), pool_jobs.sleep_job, 0.0)) for i in range(pool.capacity)
+            ]
             await asyncio.sleep(0)
             with pytest.raises(Overloaded):
-                await pool.run("one-too-many", worker.sleep_job, 0.0)
+                await pool.run("one-too-many", pool_jobs.sleep_job, 0.0)
             for f in held:
                 f.cancel()
             await asyncio.gather(*held, return_exceptions=True)
@@ -243,11 +246,11 @@ def test_a_job_released_before_anyone_waited_leaves_the_queue(h: Harness) -> Non
 
     async def go() -> None:
         pool = h.pool
-        busy = [asyncio.ensure_future(pool.run(("busy", i), worker.sleep_job, 0.4)) for i in range(pool.slots)]
+        busy = [asyncio.ensure_future(pool.run(("busy", i), pool_jobs.sleep_job, 0.4)) for i in range(pool.slots)]
         await asyncio.sleep(0.05)
-        job = pool.submit(("released", 0), worker.sleep_job, 0.01)
-        shared = pool.submit(("released", 1), worker.sleep_job, 0.01)
-        pool.submit(("released", 1), worker.sleep_job, 0.01)  # a second waiter on the same job
+        job = pool.submit(("released", 0), pool_jobs.sleep_job, 0.01)
+        shared = pool.submit(("released", 1), pool_jobs.sleep_job, 0.01)
+        pool.submit(("released", 1), pool_jobs.sleep_job, 0.01)  # a second waiter on the same job
         assert pool.has_job(("released", 0)) and pool.queue_depth() == 2
         pool.release(job)
         pool.release(shared)
@@ -268,15 +271,15 @@ def test_a_backlog_is_handed_out_deeper() -> None:
     async def go() -> None:
         async with ready_pool(1, queue_limit=20, job_timeout=30.0) as pool:
             w = pool._workers[0]
-            few = [asyncio.ensure_future(pool.run(("few", i), worker.sleep_job, 0.3)) for i in range(5)]
+            few = [asyncio.ensure_future(pool.run(("few", i), pool_jobs.sleep_job, 0.3)) for i in range(5)]
             await asyncio.sleep(0.05)
             assert (len(w.jobs), pool.queue_depth()) == (2, 3)  # a backlog of 3 <= 4: not deeper
-            more = [asyncio.ensure_future(pool.run(("more", i), worker.sleep_job, 0.01)) for i in range(12)]
+            more = [asyncio.ensure_future(pool.run(("more", i), pool_jobs.sleep_job, 0.01)) for i in range(12)]
             await asyncio.sleep(0.05)
             # 15 waiting > 4: the worker is handed up to 8, the rest stay queued.
             assert (len(w.jobs), pool.queue_depth()) == (8, 9)
             with pytest.raises(Overloaded):
-                await asyncio.gather(*(pool.run(("over", i), worker.sleep_job, 0.01) for i in range(20)))
+                await asyncio.gather(*(pool.run(("over", i), pool_jobs.sleep_job, 0.01) for i in range(20)))
             assert pool.running() + pool.queue_depth() <= pool.capacity
             for f in few + more:
                 f.cancel()

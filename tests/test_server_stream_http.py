@@ -11,7 +11,7 @@ import pytest
 from _stream_helpers import library_mesh, metric, open_raw_stream, stream_coords, wait_until
 from server_fixtures import RunningServer, server, start_server  # noqa: F401  (pytest fixture)
 
-from server.ordering import Region, normalise_direction, order_coords, plan
+from server.streaming.ordering import Region, normalise_direction, order_coords, plan
 from worldgen.coords import ChunkCoord
 from worldgen.wire import decode_frame
 

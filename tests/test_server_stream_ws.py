@@ -13,7 +13,7 @@ from server_fixtures import RunningServer, server, start_server  # noqa: F401  (
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import ClientConnection, connect
 
-from server.ordering import Region, plan
+from server.streaming.ordering import Region, plan
 from worldgen.coords import ChunkCoord
 from worldgen.wire import decode_frame
 

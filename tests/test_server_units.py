@@ -7,10 +7,10 @@ import os
 
 import pytest
 
-from server.cache import ResponseCache
+from server.chunks.reply import etag_matches, negotiate_encoding
+from server.core.body import Body, variant_etag
+from server.core.cache import ResponseCache
 from server.errors import field_of_loc
-from server.http import etag_matches, negotiate_encoding
-from server.service import Body, variant_etag
 from server.settings import Settings
 
 
@@ -125,8 +125,8 @@ def test_a_compressed_variant_holds_no_more_memory_than_its_size(encoding: str) 
 
     if sys.flags.dev_mode or os.environ.get("PYTHONMALLOC"):
         pytest.skip("a debug allocator puts the object elsewhere in its malloc block")
+    from server.core.service import ChunkService
     from server.metrics import Metrics
-    from server.service import ChunkService
 
     libc = ctypes.CDLL("libc.so.6")
     libc.malloc_usable_size.restype = ctypes.c_size_t

@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from server.routes.ws import Close, Position, ProtocolError, parse_message
-from server.service import MeshOptions
 from server.settings import Settings
+from worldgen.options import MeshOptions
 
 SETTINGS = Settings(workers=1)
 CODES = {Close.INVALID_JSON, Close.POLICY, Close.TOO_BIG}

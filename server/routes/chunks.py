@@ -1,49 +1,70 @@
-"""Chunk payloads: the encoded mesh and the encoded block ids of one chunk."""
+"""The chunk endpoints in the OpenAPI schema. :class:`server.chunks.endpoint.ChunkEndpoint` answers
+them in front of FastAPI; a request that reaches these routes is handed to the same
+:func:`~server.chunks.endpoint.serve_chunk`, so the schema describes the one implementation and
+FastAPI validates nothing here (the parameters below say exactly what the parser accepts)."""
 
 from __future__ import annotations
 
-from enum import IntEnum
-from typing import Annotated, Any, Literal
+from typing import Any
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Request
 from starlette.responses import Response
+from starlette.types import Receive, Scope, Send
 
-from ..deps import Chunks, Coord, Seed
-from ..errors import ErrorBody
-from ..http import body_response, not_modified
-from ..service import MeshOptions
+from server.chunks.endpoint import serve_chunk
+from server.chunks.request import CHUNK_PREFIX, MESH_MEDIA_TYPE, VOXELS_MEDIA_TYPE
+from server.errors import ErrorBody
+from server.routes.deps import SEED_DESCRIPTION
+from worldgen.coords import CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE
+from worldgen.options import AO_LEVELS, DEFAULT_PADDING, LAYOUTS, MESHERS, PADDINGS, MeshOptions
+from worldgen.seeds import MAX_SEED_TEXT
 
-__all__ = ["MESH_MEDIA_TYPE", "MESH_ROUTE", "VOXELS_MEDIA_TYPE", "VOXELS_ROUTE", "router"]
+__all__ = ["router"]
 
-MESH_MEDIA_TYPE = "application/vnd.voxel-worldgen.mesh.v1"
-VOXELS_MEDIA_TYPE = "application/vnd.voxel-worldgen.voxels.v1"
+router = APIRouter(prefix=CHUNK_PREFIX, tags=["chunks"])
 
-PREFIX = "/v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}"
-MESH_ROUTE = PREFIX + "/mesh"
-VOXELS_ROUTE = PREFIX + "/voxels"
-
-router = APIRouter(prefix=PREFIX, tags=["chunks"])
-
-
-class AoMode(IntEnum):
-    """Ambient occlusion levels: 4 (classic 0fps) or 3 (the seed devlog's variant)."""
-
-    CLASSIC = 4
-    THREE = 3
+_DEFAULTS = MeshOptions()
 
 
-class Padding(IntEnum):
-    NONE = 0
-    APRON = 1
+def _path_parameters() -> list[dict[str, Any]]:
+    params: list[dict[str, Any]] = [
+        {
+            "name": "seed",
+            "in": "path",
+            "required": True,
+            "description": SEED_DESCRIPTION,
+            "schema": {"type": "string", "minLength": 1, "maxLength": MAX_SEED_TEXT},
+        }
+    ]
+    for name, (lo, hi), what in (
+        ("cx", CHUNK_X_RANGE, "Chunk x (east)"),
+        ("cy", CHUNK_Y_RANGE, "Chunk y (up)"),
+        ("cz", CHUNK_Z_RANGE, "Chunk z (south)"),
+    ):
+        params.append(
+            {
+                "name": name,
+                "in": "path",
+                "required": True,
+                "description": f"{what}: a plain decimal integer",
+                "schema": {"type": "integer", "minimum": lo, "maximum": hi},
+            }
+        )
+    return params
 
 
-Layout = Annotated[Literal["compact", "standard"], Query(description="Vertex layout")]
-Ao = Annotated[AoMode, Query(description="Ambient occlusion levels: 4 (classic) or 3")]
-Mesher = Annotated[Literal["culled", "greedy"], Query(description="Face culling or greedy merging")]
-PaddingQuery = Annotated[Padding, Query(description="0: the chunk, 1: with the 1-voxel apron (default)")]
+def _query(name: str, values: tuple[Any, ...], default: Any, description: str) -> dict[str, Any]:
+    kind = "integer" if isinstance(default, int) else "string"
+    return {
+        "name": name,
+        "in": "query",
+        "required": False,
+        "description": description,
+        "schema": {"type": kind, "enum": list(values), "default": default},
+    }
 
 
-def _binary(media_type: str, description: str) -> dict[int | str, dict[str, Any]]:
+def _responses(media_type: str, description: str) -> dict[int | str, dict[str, Any]]:
     return {
         200: {
             "description": description,
@@ -55,44 +76,54 @@ def _binary(media_type: str, description: str) -> dict[int | str, dict[str, Any]
     }
 
 
-@router.get(
+class _Served(Response):
+    """Hands the request to :func:`serve_chunk` (FastAPI sends whatever Response a route returns)."""
+
+    def __init__(self, request: Request) -> None:
+        self.request = request
+        self.background = None
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        app = self.request.app
+        await serve_chunk(app.state.chunks, app.state.metrics, scope, receive, send)
+
+
+_MESH_QUERY = [
+    _query("layout", LAYOUTS, _DEFAULTS.layout, "Vertex layout"),
+    _query("ao", AO_LEVELS, _DEFAULTS.ao, "Ambient occlusion levels: 4 (classic) or 3"),
+    _query("mesher", MESHERS, _DEFAULTS.mesher, "Face culling or greedy merging"),
+]
+_VOXEL_QUERY = [
+    _query("padding", PADDINGS, DEFAULT_PADDING, "0: the chunk, 1: with the 1-voxel apron"),
+]
+
+
+@router.api_route(
     "/mesh",
+    methods=["GET"],
     response_class=Response,
     summary="The encoded mesh of one chunk (wire format v1)",
-    responses=_binary(MESH_MEDIA_TYPE, "The mesh, byte-identical to World(seed).chunk_mesh(cx, cy, cz, ...)"),
+    operation_id="get_chunk_mesh",
+    responses=_responses(MESH_MEDIA_TYPE, "The mesh, byte-identical to World(seed).chunk_mesh(cx, cy, cz, ...)"),
+    openapi_extra={"parameters": _path_parameters() + _MESH_QUERY},
 )
-async def get_mesh(
-    request: Request,
-    chunks: Chunks,
-    seed: Seed,
-    coord: Coord,
-    layout: Layout = "compact",
-    ao: Ao = AoMode.CLASSIC,
-    mesher: Mesher = "culled",
-) -> Response:
-    opts = MeshOptions(layout=layout, ao=4 if ao == AoMode.CLASSIC else 3, mesher=mesher)
-    cached = not_modified(request, chunks.mesh_etag(seed, coord, opts))
-    if cached is not None:
-        return cached
-    body = await chunks.mesh(seed, coord, opts)
-    return await body_response(request, chunks, request.app.state.metrics, body, MESH_MEDIA_TYPE)
+async def get_mesh(request: Request) -> Response:
+    return _Served(request)
 
 
-@router.get(
+@router.api_route(
     "/voxels",
+    methods=["GET"],
     response_class=Response,
     summary="The encoded block ids of one chunk",
-    responses=_binary(VOXELS_MEDIA_TYPE, "Block ids, 32^3 (padding=0) or 34^3 with the apron (padding=1)"),
+    operation_id="get_chunk_voxels",
+    responses=_responses(VOXELS_MEDIA_TYPE, "Block ids, 32^3 (padding=0) or 34^3 with the apron (padding=1)"),
+    openapi_extra={"parameters": _path_parameters() + _VOXEL_QUERY},
 )
-async def get_voxels(
-    request: Request,
-    chunks: Chunks,
-    seed: Seed,
-    coord: Coord,
-    padding: PaddingQuery = Padding.APRON,
-) -> Response:
-    cached = not_modified(request, chunks.voxels_etag(seed, coord, int(padding)))
-    if cached is not None:
-        return cached
-    body = await chunks.voxels(seed, coord, int(padding))
-    return await body_response(request, chunks, request.app.state.metrics, body, VOXELS_MEDIA_TYPE)
+async def get_voxels(request: Request) -> Response:
+    return _Served(request)
+
+
+# HEAD: the same answers without a body (one operation per path in the schema is enough).
+router.add_api_route("/mesh", get_mesh, methods=["HEAD"], include_in_schema=False)
+router.add_api_route("/voxels", get_voxels, methods=["HEAD"], include_in_schema=False)

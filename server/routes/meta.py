@@ -10,6 +10,9 @@ from fastapi import APIRouter, Path, Query, Request
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from starlette.responses import JSONResponse, Response
 
+from server.chunks.reply import body_response, etag_matches, not_modified
+from server.errors import ErrorBody
+from server.routes.deps import Chunks, Seed, SettingsDep
 from worldgen.blocks import BLOCKS
 from worldgen.coords import (
     CHUNK_SIZE,
@@ -22,14 +25,11 @@ from worldgen.coords import (
     check_column,
 )
 from worldgen.errors import OptionError
+from worldgen.options import AO_LEVELS, LAYOUTS, MESHERS, PADDINGS
 from worldgen.preview import check_map_region
 from worldgen.seeds import MAX_SEED_TEXT
 from worldgen.version import GENERATOR_VERSION
 from worldgen.wire import FORMAT_VERSION
-
-from ..deps import Chunks, Seed, SettingsDep
-from ..errors import ErrorBody
-from ..http import body_response, etag_matches, not_modified
 
 __all__ = ["blocks_json", "router"]
 
@@ -90,10 +90,10 @@ async def get_info(request: Request, settings: SettingsDep) -> dict[str, Any]:
         },
         "seeds": {"max_text_length": MAX_SEED_TEXT, "int_range": [-(2**63), 2**63 - 1]},
         "options": {
-            "layout": ["compact", "standard"],
-            "ao": [4, 3],
-            "mesher": ["culled", "greedy"],
-            "padding": [0, 1],
+            "layout": list(LAYOUTS),
+            "ao": list(AO_LEVELS),
+            "mesher": list(MESHERS),
+            "padding": list(PADDINGS),
         },
         "limits": {
             "max_radius": settings.max_radius,

@@ -1,6 +1,6 @@
 """HTTP streams of chunk meshes: one response, one length-prefixed frame per chunk, nearest first.
 
-``GET /v1/worlds/{seed}/stream`` streams the view region around a centre chunk (server/ordering.py);
+``GET /v1/worlds/{seed}/stream`` streams the view region around a centre chunk (server/streaming/ordering.py);
 ``POST /v1/worlds/{seed}/stream`` streams an explicit list of coordinates. Both send each distinct
 chunk exactly once, as soon as it is built: builds are *submitted* nearest first with at most
 ``stream_window`` in flight, frames are *emitted* in completion order. A client that goes away
@@ -10,6 +10,7 @@ cancels the builds still pending. The protocol is specified in docs/streaming.md
 from __future__ import annotations
 
 import json
+from enum import IntEnum
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request
@@ -18,14 +19,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from starlette.requests import ClientDisconnect
 from starlette.responses import JSONResponse, Response
 
-from worldgen.coords import CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE, ChunkCoord, check_chunk_coord
-from worldgen.errors import CoordinateError, OptionError, WorldgenError
-
-from ..deps import Chunks, Seed, SettingsDep
-from ..errors import ErrorBody
-from ..ordering import Region, order_coords, plan
-from ..service import MeshOptions
-from ..streaming import (
+from server.errors import ErrorBody
+from server.routes.deps import Chunks, Seed, SettingsDep
+from server.streaming.ordering import Region, order_coords, plan
+from server.streaming.window import (
     FrameStreamResponse,
     StreamState,
     WindowedBuilder,
@@ -35,7 +32,9 @@ from ..streaming import (
     parse_direction,
     stream_frames,
 )
-from .chunks import AoMode
+from worldgen.coords import CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE, ChunkCoord, check_chunk_coord
+from worldgen.errors import CoordinateError, OptionError, WorldgenError
+from worldgen.options import Layout, Mesher, MeshOptions
 
 __all__ = ["STREAM_MEDIA_TYPE", "StreamRequest", "router"]
 
@@ -43,8 +42,14 @@ STREAM_MEDIA_TYPE = "application/vnd.voxel-worldgen.frames.v1"
 
 router = APIRouter(prefix="/v1/worlds/{seed}", tags=["streaming"])
 
-Layout = Literal["compact", "standard"]
-Mesher = Literal["culled", "greedy"]
+
+
+class AoMode(IntEnum):
+    """``ao`` as a query parameter (an IntEnum, so that the text "3" validates as 3): worldgen.options.AO_LEVELS."""
+
+    CLASSIC = 4
+    THREE = 3
+
 Triple = tuple[int, int, int]
 
 _RESPONSES: dict[int | str, dict[str, Any]] = {

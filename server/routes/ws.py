@@ -28,14 +28,10 @@ from typing import Any
 from fastapi import APIRouter, WebSocket
 from starlette.websockets import WebSocketDisconnect
 
-from worldgen.coords import ChunkCoord, check_chunk_coord
-from worldgen.errors import WorldgenError
-from worldgen.seeds import seed_to_int
-
-from ..ordering import Direction, Region, replan
-from ..service import ChunkService, MeshOptions
-from ..settings import Settings
-from ..streaming import (
+from server.core.service import ChunkService
+from server.settings import Settings
+from server.streaming.ordering import Direction, Region, replan
+from server.streaming.window import (
     SlowClient,
     StreamState,
     WindowedBuilder,
@@ -43,6 +39,10 @@ from ..streaming import (
     encode_chunk_frame,
     parse_direction,
 )
+from worldgen.coords import ChunkCoord, check_chunk_coord
+from worldgen.errors import WorldgenError
+from worldgen.options import MeshOptions, check_ao, check_layout, check_mesher
+from worldgen.seeds import seed_to_int
 
 __all__ = ["Close", "ProtocolError", "router"]
 
@@ -77,8 +77,6 @@ class ProtocolError(Exception):
 _POSITION_KEYS = frozenset(
     {"type", "cx", "cy", "cz", "radius", "vradius", "dir", "layout", "ao", "mesher", "window", "seq"}
 )
-_LAYOUTS = ("compact", "standard")
-_MESHERS = ("culled", "greedy")
 _MAX_SEQ = 2**53 - 1  # exact in JavaScript numbers
 
 
@@ -156,21 +154,20 @@ def parse_message(text: str, settings: Settings, opts: MeshOptions, window: int)
         direction = parse_direction(msg.get("dir"))
     except WorldgenError as exc:
         raise ProtocolError(Close.POLICY, exc.field, str(exc)) from None
-    layout = msg.get("layout", opts.layout)
-    if layout not in _LAYOUTS:
-        raise ProtocolError(Close.POLICY, "layout", f"layout: must be compact or standard, got {layout!r}"[:120])
-    ao = msg.get("ao", opts.ao)
-    if not _is_int(ao) or ao not in (3, 4):
-        raise ProtocolError(Close.POLICY, "ao", f"ao: must be 4 or 3, got {ao!r}"[:120])
-    mesher = msg.get("mesher", opts.mesher)
-    if mesher not in _MESHERS:
-        raise ProtocolError(Close.POLICY, "mesher", f"mesher: must be culled or greedy, got {mesher!r}"[:120])
+    try:  # JSON values: the texts of layout and mesher, the integer ao (check_*: not "3", not 3.0)
+        options = MeshOptions(
+            check_layout(msg.get("layout", opts.layout)),
+            check_ao(msg.get("ao", opts.ao)),
+            check_mesher(msg.get("mesher", opts.mesher)),
+        )
+    except WorldgenError as exc:
+        raise ProtocolError(Close.POLICY, exc.field, str(exc)[:120]) from None
     new_window = _int_field(msg, "window", 1, settings.ws_max_window, required=False)
     seq = _int_field(msg, "seq", 0, _MAX_SEQ, required=False)
     return Position(
         Region(centre, radius, vradius),
         direction,
-        MeshOptions(layout=layout, ao=ao, mesher=mesher),
+        options,
         window if new_window is None else new_window,
         seq,
     )

@@ -8,7 +8,7 @@ per-job timeouts and restarts.
       ├─ no free slot and queue full        -> Overloaded at once (503 + Retry-After)
       └─ new job -> pending queue (FIFO) -> a ready worker with a free slot
 
-Each worker is a process (``spawn``) on two pipes (protocol in :mod:`server.worker`). The event
+Each worker is a process (``spawn``) on two pipes (protocol in :mod:`server.pool.worker`). The event
 loop writes jobs to one and reads results from the other when it is readable (``add_reader``):
 there are no helper threads in this process, so nothing competes with the event loop for the GIL
 (``concurrent.futures.ProcessPoolExecutor`` uses two threads per pool; under HTTP load they cost
@@ -53,9 +53,8 @@ from multiprocessing.process import BaseProcess
 from typing import Any
 
 import worldgen.errors as wg_errors
-
-from . import worker
-from .errors import BuildFailed, BuildTimeout, Overloaded, WorkerCrashed
+from server.errors import BuildFailed, BuildTimeout, Overloaded, WorkerCrashed
+from server.pool import worker
 
 __all__ = ["Job", "WorkerPool"]
 
@@ -270,6 +269,10 @@ class WorkerPool:
         """True while a job for ``key`` is queued or running (a request for it would join it)."""
         return key in self._jobs
 
+    def full(self) -> bool:
+        """True when a new job would be refused (every slot and the whole queue taken)."""
+        return self.running() + len(self._pending) >= self.capacity
+
     def overloaded(self) -> Overloaded:
         """The error :meth:`run` raises when the queue is full."""
         return Overloaded(f"the build queue is full ({self.queue_limit} jobs waiting); retry later", self.retry_after())
@@ -289,7 +292,7 @@ class WorkerPool:
         if job is None:
             # Bounded by total capacity, so the queue stays bounded while workers warm up or are
             # being replaced too (then fewer slots are running and more jobs wait).
-            if self.running() + len(self._pending) >= self.capacity:
+            if self.full():
                 raise self.overloaded()
             loop = self._loop  # the one start() ran on (asyncio.get_running_loop() costs a getpid())
             assert loop is not None

@@ -1,6 +1,6 @@
 """Shared machinery of the HTTP stream and the WebSocket: limits, fetching with back-off, the window.
 
-Both protocols (docs/streaming.md) build chunks through :class:`~server.service.ChunkService` with a
+Both protocols (docs/streaming.md) build chunks through :class:`~server.core.service.ChunkService` with a
 bounded number of builds in flight per connection (``stream_window``): jobs are *submitted* in
 priority order (nearest first) and frames are *emitted* in completion order, so one slow chunk does
 not hold back the ones after it, and one connection can never hold more than ``stream_window`` pool
@@ -22,13 +22,13 @@ from prometheus_client import Counter, Gauge
 from starlette.responses import StreamingResponse
 from starlette.types import Message, Receive, Scope, Send
 
+from server.core.service import ChunkService, Overloaded
+from server.settings import Settings
+from server.streaming.ordering import Direction, normalise_direction
 from worldgen.coords import ChunkCoord
 from worldgen.errors import OptionError
+from worldgen.options import MeshOptions
 from worldgen.wire import encode_frame
-
-from .ordering import Direction, normalise_direction
-from .service import ChunkService, MeshOptions, Overloaded
-from .settings import Settings
 
 FRAME_KIND_MESH = "mesh"
 

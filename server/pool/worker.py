@@ -25,10 +25,12 @@ import struct
 import time
 from typing import TYPE_CHECKING, Any
 
+# worldgen (numba) is imported inside the functions: a worker must set NUMBA_NUM_THREADS first.
 if TYPE_CHECKING:
     from multiprocessing.connection import Connection
 
     from worldgen import World
+    from worldgen.options import MeshOptions
 
 __all__ = [
     "Channel",
@@ -125,9 +127,11 @@ def serve(conn: Channel, build_delay: float, numba_cache_dir: str | None) -> Non
 
 def _warm_jobs() -> None:
     """Run every job path once (the wire encoders' kernels too), so no request pays a JIT."""
-    for layout in ("compact", "standard"):
-        build_mesh(0, (0, 0, 0), layout, 4, "culled")
-    for padding in (0, 1):
+    from worldgen.options import LAYOUTS, PADDINGS, MeshOptions
+
+    for layout in LAYOUTS:
+        build_mesh(0, (0, 0, 0), MeshOptions(layout=layout))
+    for padding in PADDINGS:
         build_voxels(0, (0, 0, 0), padding)
 
 
@@ -153,32 +157,22 @@ def _guarded(fn: Any) -> Any:
 
 
 @_guarded
-def build_mesh(seed: int, coord: tuple[int, int, int], layout: str, ao: int, mesher: str) -> Result:
-    """Fill the padded chunk, mesh it, encode it; time each stage."""
-    from worldgen import meshing, wire
+def build_mesh(seed: int, coord: tuple[int, int, int], options: MeshOptions) -> Result:
+    """The chunk's mesh payload (fill -> mesh -> encode), with each stage's time."""
+    from worldgen import pipeline
 
-    world = _world(seed)
-    t0 = time.perf_counter()
-    padded = world.chunk_voxels(*coord, padding=1)
-    t1 = time.perf_counter()
-    mesh = meshing.mesh_chunk(padded, ao=ao, mesher=mesher)
-    t2 = time.perf_counter()
-    data = wire.encode_mesh(mesh, coord, layout=layout)
-    t3 = time.perf_counter()
-    return bytes(data), (("fill", t1 - t0), ("mesh", t2 - t1), ("encode", t3 - t2))
+    timings: list[tuple[str, float]] = []
+    data = pipeline.mesh_payload(_world(seed), coord, options, timings=lambda *stage: timings.append(stage))
+    return data, tuple(timings)
 
 
 @_guarded
 def build_voxels(seed: int, coord: tuple[int, int, int], padding: int) -> Result:
-    from worldgen import wire
+    from worldgen import pipeline
 
-    world = _world(seed)
-    t0 = time.perf_counter()
-    blocks = world.chunk_voxels(*coord, padding=padding)
-    t1 = time.perf_counter()
-    data = wire.encode_voxels(blocks, coord, padding=padding)
-    t2 = time.perf_counter()
-    return bytes(data), (("fill", t1 - t0), ("encode", t2 - t1))
+    timings: list[tuple[str, float]] = []
+    data = pipeline.voxels_payload(_world(seed), coord, padding, timings=lambda *stage: timings.append(stage))
+    return data, tuple(timings)
 
 
 @_guarded
@@ -196,28 +190,6 @@ def build_map(seed: int, x0: int, z0: int, width: int, height: int, scale: int) 
     return bytes(data), (("map", time.perf_counter() - t0),)
 
 
-@_guarded
-def sleep_job(seconds: float) -> Result:
-    """Test hook: a job that only takes time."""
-    time.sleep(seconds)
-    return b"", ()
-
-
-def bytes_job(n: int, salt: int = 0) -> Result:
-    """Test hook: ``n`` bytes of a pattern that depends on ``salt`` (see :func:`pattern`)."""
-    return pattern(n, salt), ()
-
-
-def pattern(n: int, salt: int = 0) -> bytes:
-    block = bytes((i * 7 + salt) & 0xFF for i in range(251))  # 251: prime, so frames do not align with it
-    return (block * (n // len(block) + 1))[:n]
-
-
-def crash_job() -> Result:
-    """Test hook: a job that kills its worker process (as a segfault or the OOM killer would)."""
-    os._exit(3)
-
-
-def warm_state() -> tuple[int, bool]:
-    """Test hook: (pid, whether this worker finished warming up before serving)."""
-    return os.getpid(), _warmed
+def is_warm() -> bool:
+    """Whether this process is a worker that finished warming up (kernels loaded, job paths run)."""
+    return _warmed

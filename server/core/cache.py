@@ -4,7 +4,7 @@ Entries are keyed by the body's strong ETag. Each entry holds the identity bytes
 its content-coded variants (gzip, zstd); all of them count against the budget, and the whole entry
 is evicted at once (least recently used first). A body larger than the budget is never stored.
 
-An entry is the :class:`~server.service.Body` itself, with its size and variants kept beside it
+An entry is the :class:`~server.core.body.Body` itself, with its size and variants kept beside it
 in plain dicts (an int, a dict of bytes: not tracked by the cyclic GC), rather than an entry object
 around the body: one GC-tracked object per cached body instead of two, so a cache of 100,000s of
 bodies sets off full collections half as often, and each walks half as many objects.
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import collections
 
-from .service import Body, Encoding
+from server.core.body import Body, Encoding
 
 __all__ = ["ResponseCache"]
 

@@ -1,14 +1,36 @@
-"""HTTP helpers for immutable, content-negotiated binary bodies (ETag, 304, Accept-Encoding)."""
+"""Replies for immutable, content-negotiated binary bodies: the ETag, 304, content coding and caching
+headers of every chunk answer (and of the other cached routes: columns, maps, the block table), and
+the mapping of a failed build to its error response."""
 
 from __future__ import annotations
 
+import functools
+
 from starlette.requests import Request
-from starlette.responses import Response
+from starlette.responses import JSONResponse, Response
 
-from .metrics import Metrics
-from .service import Body, ChunkService, Encoding, variant_etag
+from server.core.body import Body, Encoding, variant_etag
+from server.core.service import ChunkService
+from server.errors import (
+    BuildFailed,
+    Overloaded,
+    ServiceUnavailable,
+    build_failed_response,
+    unavailable_response,
+    worldgen_error_response,
+)
+from server.metrics import Metrics
+from worldgen.errors import WorldgenError
 
-__all__ = ["IMMUTABLE", "body_response", "etag_matches", "negotiate_encoding", "not_modified"]
+__all__ = [
+    "IMMUTABLE",
+    "body_response",
+    "etag_matches",
+    "failure_response",
+    "negotiate_encoding",
+    "not_modified",
+    "variant_headers",
+]
 
 IMMUTABLE = "public, max-age=31536000, immutable"
 _PREFERENCE: tuple[Encoding, ...] = ("zstd", "gzip")
@@ -18,6 +40,11 @@ def negotiate_encoding(accept_encoding: str | None) -> Encoding:
     """Pick zstd, then gzip, when accepted with q > 0; otherwise identity."""
     if not accept_encoding:
         return "identity"
+    return _negotiate(accept_encoding)
+
+
+@functools.lru_cache(maxsize=256)
+def _negotiate(accept_encoding: str) -> Encoding:
     accepted: dict[str, float] = {}
     for item in accept_encoding.split(","):
         name, _, params = item.strip().partition(";")
@@ -53,11 +80,17 @@ def etag_matches(if_none_match: str | None, etag: str) -> bool:
     return False
 
 
-def _headers(etag: str, encoding: Encoding, cache_control: str) -> dict[str, str]:
-    headers = {"ETag": etag, "Cache-Control": cache_control, "Vary": "Accept-Encoding"}
+@functools.lru_cache(maxsize=8192)
+def variant_headers(tag: str, encoding: Encoding, cache_control: str = IMMUTABLE) -> tuple[tuple[bytes, bytes], ...]:
+    """The headers of every answer for one variant (200 and 304), raw for ASGI."""
+    headers = [(b"etag", tag.encode()), (b"cache-control", cache_control.encode()), (b"vary", b"Accept-Encoding")]
     if encoding != "identity":
-        headers["Content-Encoding"] = encoding
-    return headers
+        headers.append((b"content-encoding", encoding.encode()))
+    return tuple(headers)
+
+
+def _headers(etag: str, encoding: Encoding, cache_control: str) -> dict[str, str]:
+    return {name.decode(): value.decode() for name, value in variant_headers(etag, encoding, cache_control)}
 
 
 def not_modified(request: Request, etag: str, cache_control: str = IMMUTABLE) -> Response | None:
@@ -83,3 +116,15 @@ async def body_response(
     metrics.bytes_served.labels(encoding).inc(len(data))
     headers = _headers(variant_etag(body.etag, encoding), encoding, cache_control)
     return Response(data, media_type=media_type, headers=headers)
+
+
+def failure_response(exc: Exception, metrics: Metrics) -> JSONResponse:
+    """The answer to a failed chunk request: 503 + Retry-After, 422 naming the field, or 500."""
+    if isinstance(exc, ServiceUnavailable):
+        if isinstance(exc, Overloaded):
+            metrics.overloaded.inc()
+        return unavailable_response(exc)
+    if isinstance(exc, WorldgenError):
+        return worldgen_error_response(exc)
+    assert isinstance(exc, BuildFailed)
+    return build_failed_response(exc)

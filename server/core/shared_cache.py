@@ -155,9 +155,14 @@ class SharedCache:
         self.metrics = metrics if metrics is not None else SharedCacheMetrics(CollectorRegistry())
         self.metrics.breaker_state.set_function(lambda: float(self.breaker.state))
         if client is None:
-            import redis.asyncio as aioredis
-            from redis.asyncio.retry import Retry
-            from redis.backoff import NoBackoff
+            try:  # the optional extra: only a service with a shared cache needs it
+                import redis.asyncio as aioredis
+                from redis.asyncio.retry import Retry
+                from redis.backoff import NoBackoff
+            except ImportError as exc:
+                raise RuntimeError(
+                    "WORLDGEN_REDIS_URL is set but redis is not installed: pip install 'voxel-worldgen[redis]'"
+                ) from exc
 
             client = aioredis.Redis.from_url(
                 url,

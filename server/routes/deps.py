@@ -11,17 +11,15 @@ from typing import Annotated
 from fastapi import Depends, Path
 from starlette.requests import HTTPConnection
 
-from worldgen.coords import CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE, ChunkCoord, check_chunk_coord
+from server.core.service import ChunkService
+from server.settings import Settings
 from worldgen.seeds import MAX_SEED_TEXT, seed_to_int
 
-from .service import ChunkService
-from .settings import Settings
-
-__all__ = ["Chunks", "Coord", "Seed", "SettingsDep", "get_chunks", "get_coord", "get_seed", "get_settings"]
+__all__ = ["SEED_DESCRIPTION", "Chunks", "Seed", "SettingsDep", "get_chunks", "get_seed", "get_settings"]
 
 SEED_DESCRIPTION = (
-    f"World seed: a text of 1..{MAX_SEED_TEXT} characters. A decimal integer in the signed 64-bit range "
-    "means that integer; any other text is hashed to 64 bits (see worldgen.seeds)."
+    f"World seed: a text of 1..{MAX_SEED_TEXT} characters (percent-encoded UTF-8). A decimal integer in "
+    "the signed 64-bit range means that integer; any other text is hashed to 64 bits (see worldgen.seeds)."
 )
 
 
@@ -41,15 +39,6 @@ async def get_seed(
     return seed_to_int(seed)
 
 
-async def get_coord(
-    cx: Annotated[int, Path(ge=CHUNK_X_RANGE[0], le=CHUNK_X_RANGE[1], description="Chunk x (east)")],
-    cy: Annotated[int, Path(ge=CHUNK_Y_RANGE[0], le=CHUNK_Y_RANGE[1], description="Chunk y (up)")],
-    cz: Annotated[int, Path(ge=CHUNK_Z_RANGE[0], le=CHUNK_Z_RANGE[1], description="Chunk z (south)")],
-) -> ChunkCoord:
-    return check_chunk_coord(cx, cy, cz)
-
-
 Chunks = Annotated[ChunkService, Depends(get_chunks)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 Seed = Annotated[int, Depends(get_seed)]
-Coord = Annotated[ChunkCoord, Depends(get_coord)]

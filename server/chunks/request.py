@@ -1,0 +1,119 @@
+"""A chunk GET parsed once: the raw path and query of ``/v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}/mesh``
+(or ``/voxels``) become a typed :class:`ChunkRequest`, or a :class:`~worldgen.errors.WorldgenError`
+naming the first field that is wrong (the service answers it 422).
+
+Each chunk has one URL: coordinates are plain decimal integers (``0``, ``-12``; not ``+1``, ``01``,
+``1.0``, ``1_000``), the seed is percent-encoded UTF-8 (invalid UTF-8 is refused, not replaced), and
+each documented query parameter may be given once with one of its accepted values
+(:mod:`worldgen.options`). Other query parameters are ignored.
+"""
+
+from __future__ import annotations
+
+import functools
+import re
+from dataclasses import dataclass
+from typing import Literal
+from urllib.parse import parse_qsl, unquote_to_bytes
+
+from worldgen.coords import ChunkCoord, check_chunk_coord
+from worldgen.errors import CoordinateError, OptionError, SeedError
+from worldgen.options import DEFAULT_PADDING, MeshOptions, parse_padding
+from worldgen.seeds import MAX_SEED_TEXT, seed_to_int
+
+__all__ = [
+    "MESH_MEDIA_TYPE",
+    "MESH_ROUTE",
+    "VOXELS_MEDIA_TYPE",
+    "VOXELS_ROUTE",
+    "ChunkRequest",
+    "Kind",
+    "match_chunk_path",
+    "parse_chunk_request",
+]
+
+Kind = Literal["mesh", "voxels"]
+
+MESH_MEDIA_TYPE = "application/vnd.voxel-worldgen.mesh.v1"
+VOXELS_MEDIA_TYPE = "application/vnd.voxel-worldgen.voxels.v1"
+CHUNK_PREFIX = "/v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}"
+MESH_ROUTE = CHUNK_PREFIX + "/mesh"
+VOXELS_ROUTE = CHUNK_PREFIX + "/voxels"
+
+_PATH = re.compile(rb"/v1/worlds/([^/]+)/chunks/([^/]+)/([^/]+)/([^/]+)/(mesh|voxels)")
+_INTEGER = re.compile(rb"0|-?[1-9][0-9]{0,39}")  # longer: not an integer of any range
+_AXES = ("cx", "cy", "cz")
+_MESH_PARAMS = ("layout", "ao", "mesher")
+_VOXEL_PARAMS = ("padding",)
+
+
+@dataclass(frozen=True, slots=True)
+class ChunkRequest:
+    """What a chunk GET asks for; ``options`` matter for meshes, ``padding`` for voxels."""
+
+    kind: Kind
+    seed: int
+    coord: ChunkCoord
+    options: MeshOptions
+    padding: int
+
+    @property
+    def route(self) -> str:
+        return MESH_ROUTE if self.kind == "mesh" else VOXELS_ROUTE
+
+    @property
+    def media_type(self) -> str:
+        return MESH_MEDIA_TYPE if self.kind == "mesh" else VOXELS_MEDIA_TYPE
+
+
+def match_chunk_path(raw_path: bytes) -> re.Match[bytes] | None:
+    """The path's match if it has the shape of a chunk URL (its parts may still be invalid)."""
+    return _PATH.fullmatch(raw_path)
+
+
+def parse_chunk_request(match: re.Match[bytes], query: bytes) -> ChunkRequest:
+    """The request of a path matched by :func:`match_chunk_path` and its raw query string."""
+    seed_text, x, y, z, kind_bytes = match.groups()
+    seed = _seed(seed_text)
+    coord = check_chunk_coord(*(_coordinate(axis, value) for axis, value in zip(_AXES, (x, y, z), strict=True)))
+    kind: Kind = "mesh" if kind_bytes == b"mesh" else "voxels"
+    options, padding = _query(query, kind)
+    return ChunkRequest(kind, seed, coord, options, padding)
+
+
+@functools.lru_cache(maxsize=4096)
+def _seed(raw: bytes) -> int:
+    try:
+        text = unquote_to_bytes(raw).decode("utf-8")
+    except UnicodeDecodeError:
+        raise SeedError("seed", "must be percent-encoded UTF-8") from None
+    if not 1 <= len(text) <= MAX_SEED_TEXT:
+        raise SeedError("seed", f"a text seed must have 1..{MAX_SEED_TEXT} characters, got {len(text)}")
+    return seed_to_int(text)
+
+
+def _coordinate(axis: str, raw: bytes) -> int:
+    if _INTEGER.fullmatch(raw) is None:
+        shown = raw[:24].decode("latin-1")
+        raise CoordinateError(axis, f"must be a plain decimal integer, got {shown!r}")
+    return int(raw)
+
+
+@functools.lru_cache(maxsize=256)
+def _query(raw: bytes, kind: Kind) -> tuple[MeshOptions, int]:
+    """The mesh options and padding of a query string (memoised: the valid ones are few)."""
+    names = _MESH_PARAMS if kind == "mesh" else _VOXEL_PARAMS
+    given: dict[str, str] = {}
+    if raw:
+        for key, value in parse_qsl(raw.decode("latin-1"), keep_blank_values=True):
+            if key not in names:
+                continue
+            if key in given:
+                raise OptionError(key, "given more than once")
+            given[key] = value
+    if kind == "voxels":
+        return _DEFAULT_OPTIONS, parse_padding(given.get("padding"))
+    return MeshOptions.parse(given.get("layout"), given.get("ao"), given.get("mesher")), DEFAULT_PADDING
+
+
+_DEFAULT_OPTIONS = MeshOptions()

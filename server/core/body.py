@@ -1,0 +1,25 @@
+"""A cached response body and its content codings: what the service returns and the caches hold."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+__all__ = ["Body", "Encoding", "variant_etag"]
+
+Encoding = Literal["identity", "gzip", "zstd"]
+
+
+@dataclass(frozen=True)
+class Body:
+    """The identity (uncompressed) bytes of one payload and its strong ETag (quoted)."""
+
+    data: bytes
+    etag: str
+
+
+def variant_etag(etag: str, encoding: Encoding) -> str:
+    """The strong ETag of a content-coded variant: ``"abc"`` -> ``"abc-gzip"`` (identity unchanged)."""
+    if encoding == "identity":
+        return etag
+    return f'{etag[:-1]}-{encoding}"'

@@ -12,6 +12,8 @@ The Python open-loop generator (loadtest.harness.open_loop) tops out near the su
 this 2-core machine, so it never overloaded the server; overget costs ~30 us of CPU per response.
 
     .venv/bin/python benchmarks/bench_overload.py            # ~40 s; writes overload-results.{md,json}
+    .venv/bin/python benchmarks/bench_overload.py --nginx --sources 200   # the overload through the
+        # deployment's nginx (docker/nginx.conf, real nginx on loopback), from 200 client addresses
 """
 
 from __future__ import annotations
@@ -36,8 +38,10 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from loadtest.harness import ServerProcess, distinct_paths, drained, pct, start_server  # noqa: E402
+from loadtest.proxy import RunningNginx, start_nginx  # noqa: E402
 
 MiB = 1024 * 1024
+SHED = (503, 429)  # refusals: the service's 503s, and with --nginx also nginx's 503s and 429s
 OVERHEAD_MIB = 64  # loadtest/README.md "Memory"
 CC = shutil.which("cc") or shutil.which("gcc")
 
@@ -85,6 +89,7 @@ struct conn {
 };
 
 static struct sockaddr_in addr;
+static int nsources;
 static const char *host;
 static struct conn **idle;
 static int nidle, nopen, ep;
@@ -103,6 +108,13 @@ static struct conn *connect_one(int health) {
     c->fd = socket(AF_INET, SOCK_STREAM, 0);
     int one = 1;
     setsockopt(c->fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+    /* OVERGET_SOURCES=N: connections come from 127.0.0.2 .. 127.0.0.(N+1) in turn, as from N
+     * clients (a proxy's per-address limits then see many clients, not one) */
+    if (c->fd >= 0 && nsources > 0 && !health) {
+        struct sockaddr_in src = {.sin_family = AF_INET};
+        src.sin_addr.s_addr = htonl(0x7f000002u + (unsigned)(opened % nsources));
+        bind(c->fd, (struct sockaddr *)&src, sizeof src);
+    }
     /* loopback: a blocking connect returns once the kernel has the handshake, i.e. at once */
     if (c->fd < 0 || connect(c->fd, (struct sockaddr *)&addr, sizeof addr) != 0) {
         if (c->fd >= 0) close(c->fd);
@@ -178,6 +190,7 @@ int main(int argc, char **argv) {
     int maxconn = atoi(argv[5]);
     addr.sin_family = AF_INET;
     addr.sin_port = htons((unsigned short)atoi(argv[2]));
+    if (getenv("OVERGET_SOURCES")) nsources = atoi(getenv("OVERGET_SOURCES"));
     if (inet_pton(AF_INET, host, &addr.sin_addr) != 1) { fprintf(stderr, "overget: HOST must be IPv4\n"); return 2; }
     long long total = (long long)(rate * seconds);
     FILE *f = fopen(argv[6], "r");
@@ -305,7 +318,14 @@ def raise_nofile(want: int = 20000) -> int:
 
 
 def run_overget(
-    exe: str, port: int, paths: list[str], rate: float, seconds: float, max_conn: int, health_ms: float = 20.0
+    exe: str,
+    port: int,
+    paths: list[str],
+    rate: float,
+    seconds: float,
+    max_conn: int,
+    health_ms: float = 20.0,
+    sources: int = 0,
 ) -> dict[str, Any]:
     """Run overget once; returns its counters and the parsed per-answer records."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -313,7 +333,10 @@ def run_overget(
         plist.write_text("\n".join(paths) + "\n")
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         args = [exe, "127.0.0.1", str(port), f"{rate:.3f}", f"{seconds:.3f}", str(max_conn), str(plist)]
-        proc = subprocess.run([*args, str(health_ms), str(outf)], capture_output=True, text=True, timeout=seconds + 90)
+        env = {**os.environ, "OVERGET_SOURCES": str(sources)}
+        proc = subprocess.run(
+            [*args, str(health_ms), str(outf)], capture_output=True, text=True, timeout=seconds + 90, env=env
+        )
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if proc.returncode:
             raise RuntimeError(f"overget failed ({proc.returncode}): {proc.stderr.strip()}")
@@ -345,7 +368,7 @@ def summarise(run: dict[str, Any], rate: float, seconds: float) -> dict[str, Any
     by_status["transport_error"] = {"count": len(err_lat), "p50_ms": pct(err_lat, 0.5), "p99_ms": pct(err_lat, 0.99)}
     retry: dict[str, int] = {}
     for r in reqs:
-        if r[0] == 503:
+        if r[0] in SHED:
             key = "absent" if r[3] < 0 else f"{r[3]:g}"
             retry[key] = retry.get(key, 0) + 1
     retry = dict(sorted(retry.items(), key=lambda kv: float("inf") if kv[0] == "absent" else float(kv[0])))
@@ -354,7 +377,7 @@ def summarise(run: dict[str, Any], rate: float, seconds: float) -> dict[str, Any
     shed_per_s = [0] * (int(seconds) + 1)
     in_window = 0
     for r in reqs:
-        if r[0] == 503 and (r[1] + r[2]) / 1000 < seconds:
+        if r[0] in SHED and (r[1] + r[2]) / 1000 < seconds:
             shed_per_s[int((r[1] + r[2]) / 1000)] += 1
         if r[0] == 200:
             done_s = (r[1] + r[2]) / 1000
@@ -433,11 +456,21 @@ def _ms(v: float | None) -> str:
     return "-" if v is None or v != v else f"{v:.1f} ms"
 
 
+def shed_figures(by_status: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Count and latency of the refusals (503 and 429) together; the p99 is the worse of the two."""
+    parts = [by_status[str(code)] for code in SHED if str(code) in by_status]
+    if not parts:
+        return {"count": 0, "p50_ms": float("nan"), "p99_ms": float("nan")}
+    top = max(parts, key=lambda f: f["count"])
+    return {"count": sum(f["count"] for f in parts), "p50_ms": top["p50_ms"], "p99_ms": max(f["p99_ms"] for f in parts)}
+
+
 def markdown(fig: dict[str, Any]) -> str:
     o, c = fig["overload"], fig["criteria"]
     pc, oc = fig["peak"]["cpu_cores"], o["cpu_cores"]
     extra = "".join(f", {k}={v}" for k, v in fig["extra_settings"].items())
     rounds = ", ".join(f"{r['req_per_s']:.0f}" for r in fig["peak"]["rounds"])
+    nginx_cpu = f", nginx {oc['nginx']:.2f}" if "nginx" in oc else ""
     lines = [
         "# Overload with real chunk builds",
         "",
@@ -445,7 +478,11 @@ def markdown(fig: dict[str, Any]) -> str:
         f"Load average before / after: {fig['loadavg_before']} / {fig['loadavg_after']}"
         " (2 cores; other engineers' benchmarks may share the machine).",
         f"Server: {fig['workers']} pool workers, queue_limit {fig['queue_limit']}, cache budget "
-        f"{fig['cache_mib']:.0f} MiB{extra}; client: overget (C, open loop, in benchmarks/bench_overload.py).",
+        f"{fig['cache_mib']:.0f} MiB{extra}; client: overget (C, open loop, in benchmarks/bench_overload.py)"
+        + (f", from {fig['sources']} addresses" if fig.get("sources") else "")
+        + (f"; through docker/nginx.conf on loopback (chunk requests in progress capped at "
+           f"{fig['nginx_inprogress_cap']})" if fig.get("nginx") else "")
+        + ".",
         "",
         "## Criteria",
         "",
@@ -473,9 +510,9 @@ def markdown(fig: dict[str, Any]) -> str:
         f"- 503s answered per second: {', '.join(str(x) for x in o['shed_each_second'])}.",
         f"- CPU (cores, over the phase): server event loop {oc['server_event_loop']:.2f} "
         f"({oc['server_event_loop_kernel']:.2f} in the kernel), pool workers {oc['pool_workers']:.2f}, "
-        f"overget {oc['client']:.2f}; machine-wide softirq {oc['softirq']:.2f}, idle {oc['idle']:.2f}, "
+        f"overget {oc['client']:.2f}{nginx_cpu}; machine-wide softirq {oc['softirq']:.2f}, idle {oc['idle']:.2f}, "
         f"steal {oc['steal']:.2f}.",
-        f"- Retry-After on 503s: {', '.join(f'{k}: {v}' for k, v in o['retry_after'].items()) or 'no 503s'}.",
+        f"- Retry-After on refusals: {', '.join(f'{k}: {v}' for k, v in o['retry_after'].items()) or 'no 503s'}.",
         f"- /healthz every 20 ms on its own connection: {o['healthz_probes']} probes, p50 {_ms(o['healthz_p50_ms'])}, "
         f"p99 {_ms(o['healthz_p99_ms'])}, max {_ms(o['healthz_max_ms'])}, non-200 {o['healthz_non200']}.",
         f"- RSS (server + workers): idle {fig['idle_rss_mib']:.0f} MiB, peak {fig['peak_rss_mib']:.0f} MiB; "
@@ -505,9 +542,15 @@ def main() -> None:
     ap.add_argument("--peak-conn", type=int, default=12)
     ap.add_argument("--max-conn", type=int, default=2000)
     ap.add_argument("--shed-p99-ms", type=float, default=50.0, help="limit of the 503s' p99")
+    ap.add_argument("--healthz-p99-ms", type=float, default=100.0, help="limit of the /healthz probes' p99")
     ap.add_argument(
         "--setting", action="append", default=[], metavar="KEY=VALUE", help="extra WORLDGEN_KEY server setting"
     )
+    ap.add_argument(
+        "--nginx", action="store_true",
+        help="offer the overload through docker/nginx.conf (real nginx on loopback) in front of the server",
+    )
+    ap.add_argument("--sources", type=int, default=0, help="spread the overload over N client addresses (127.0.0.2..)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "overload-results")
     a = ap.parse_args()
     import bench_server  # read-only: coldget's source and builder
@@ -520,6 +563,8 @@ def main() -> None:
         "cache_mib": a.cache_mib,
         "factor": a.factor,
         "max_conn": a.max_conn,
+        "nginx": a.nginx,
+        "sources": a.sources,
         "nofile": raise_nofile(max(20000, a.max_conn + 1000)),
     }
     tools = tempfile.TemporaryDirectory()
@@ -531,6 +576,7 @@ def main() -> None:
     fig["extra_settings"] = extra
     fig["queue_limit"] = int(extra.get("queue_limit", 256))  # 256: the server's default
     srv = start_server({"workers": a.workers, "cache_bytes": int(a.cache_mib * MiB), **extra})
+    proxy: RunningNginx | None = None
     try:
         # warm-up: a few builds per worker, so idle RSS includes what the first builds map in
         run_overget(overget, srv.port, distinct_paths(200, "warm"), 100, 2.0, 16)
@@ -551,10 +597,18 @@ def main() -> None:
         rate = a.factor * peak
         print(f"peak {peak:.0f} chunks/s; offering {rate:.0f} req/s for {a.seconds:g} s ...", flush=True)
         paths = distinct_paths(int(rate * a.seconds) + 10, "over")
+        port = srv.port
+        if a.nginx:
+            # The shipped nginx.conf, its overload cap sized to this one server (queue + slots).
+            capacity = fig["queue_limit"] + 2 * a.workers
+            proxy = start_nginx(f"127.0.0.1:{srv.port}", Path(tools.name), {"limit_conn inprogress": str(capacity)})
+            port = proxy.port
+            fig["nginx_inprogress_cap"] = capacity
         srv.peak_rss = 0
         cpu0, m0, t0 = cpu_split(srv), machine_cpu(), time.monotonic()
+        nginx0 = proxy.cpu_seconds() if proxy else 0.0
         with srv.sampling(0.1):
-            run = run_overget(overget, srv.port, paths, rate, a.seconds, a.max_conn)
+            run = run_overget(overget, port, paths, rate, a.seconds, a.max_conn, sources=a.sources)
         cpu1, m1, machine_wall = cpu_split(srv), machine_cpu(), time.monotonic() - t0
         fig["peak_rss_mib"] = srv.peak_rss / MiB
         fig["overload"] = summarise(run, rate, a.seconds)
@@ -565,16 +619,19 @@ def main() -> None:
             "server_event_loop_kernel": (cpu1[1] - cpu0[1]) / wall,
             "pool_workers": (cpu1[2] - cpu0[2]) / wall,
             "client": run["client_cpu_s"] / wall,
+            **({"nginx": (proxy.cpu_seconds() - nginx0) / wall} if proxy else {}),
             **cores(m0, m1, machine_wall),  # machine-wide, over the client's whole run
         }
         fig["after"] = drained(srv, timeout=30.0)
     finally:
+        if proxy:
+            proxy.stop()
         srv.stop()
         tools.cleanup()
     fig["loadavg_after"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
     fig["finished_utc"] = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
     o = fig["overload"]
-    shed = o["by_status"].get("503", {"count": 0, "p50_ms": float("nan"), "p99_ms": float("nan")})
+    shed = shed_figures(o["by_status"])
     rss_limit = fig["idle_rss_mib"] + a.cache_mib + OVERHEAD_MIB
     shed_ok = shed["count"] > 0 and shed["p99_ms"] < a.shed_p99_ms and "absent" not in o["retry_after"]
     fig["criteria"] = {
@@ -585,8 +642,8 @@ def main() -> None:
         },
         "/healthz p99": {
             "measured": _ms(o["healthz_p99_ms"]),
-            "limit": "< 100 ms",
-            "pass": o["healthz_probes"] > 0 and o["healthz_p99_ms"] < 100 and o["healthz_non200"] == 0,
+            "limit": f"< {a.healthz_p99_ms:g} ms",
+            "pass": o["healthz_probes"] > 0 and o["healthz_p99_ms"] < a.healthz_p99_ms and o["healthz_non200"] == 0,
         },
         "503s quick, with Retry-After": {
             "measured": f"{shed['count']} shed, p50 {_ms(shed['p50_ms'])}, p99 {_ms(shed['p99_ms'])}",

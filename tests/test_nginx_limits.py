@@ -6,6 +6,7 @@ and send timeouts are shortened from the shipped 10 s and 30 s so that the tests
 from __future__ import annotations
 
 import contextlib
+import concurrent.futures
 import select
 import socket
 import time
@@ -128,3 +129,41 @@ def test_a_client_that_never_reads_is_dropped(proxy: RunningNginx, tmp_path: Pat
         data, _ = _drain(s, 10)
     assert len(data) < count * len(body) / 2, "the stalled client was sent everything"
     assert httpx.get(proxy.url + "/healthz", timeout=5).status_code == 200
+
+
+def test_overload_and_abuse_are_refused_by_nginx_with_retry_after(tmp_path: Path) -> None:
+    """Beyond its cap of chunk requests in progress nginx answers 503 + Retry-After at once (the
+    replicas' event loops never see those requests), and beyond the per-address rate 429 +
+    Retry-After; health probes are never limited."""
+    from server_fixtures import start_server
+
+    with start_server(workers=1, build_delay=1.5) as slow:
+        proxy = start_nginx(
+            slow.url.removeprefix("http://"),
+            tmp_path,
+            {"limit_conn inprogress": "1", "limit_req zone=perclient": "burst=4 nodelay"},
+        )
+        try:
+            with httpx.Client(base_url=proxy.url, timeout=30) as client:
+
+                def get(i: int) -> httpx.Response:
+                    return client.get(f"/v1/worlds/capped/chunks/{i}/0/0/mesh")
+
+                with concurrent.futures.ThreadPoolExecutor(2) as ex:
+                    first = ex.submit(get, 0)
+                    time.sleep(0.3)  # the first is being built (1.5 s): the cap of 1 is taken
+                    t0 = time.monotonic()
+                    refused = get(1)
+                    refused_in = time.monotonic() - t0
+                    assert first.result().status_code == 200
+                assert refused.status_code == 503 and refused.headers["retry-after"] == "1"
+                assert refused.headers["content-type"] == "application/json"
+                assert refused.json()["field"] is None and refused_in < 0.5
+                statuses = [client.get("/v1/worlds/capped/chunks/0/0/0/mesh").status_code for _ in range(12)]
+                assert 429 in statuses, statuses  # burst of 4 beyond 200 r/s
+                too_many = client.get("/v1/worlds/capped/chunks/0/0/0/mesh")
+                if too_many.status_code == 429:
+                    assert too_many.headers["retry-after"] == "1" and too_many.json()["field"] is None
+                assert all(client.get("/healthz").status_code == 200 for _ in range(20))
+        finally:
+            proxy.stop()

@@ -5,8 +5,8 @@ and send timeouts are shortened from the shipped 10 s and 30 s so that the tests
 
 from __future__ import annotations
 
-import contextlib
 import concurrent.futures
+import contextlib
 import select
 import socket
 import time

@@ -11,9 +11,11 @@ import contextlib
 import gc
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
-from fastapi import FastAPI
+from fastapi import APIRouter, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.routing import APIRoute
 
 from server import heap
 from server.chunks.endpoint import ChunkEndpoint
@@ -26,6 +28,7 @@ from server.metrics import Metrics, MetricsMiddleware
 from server.pool.pool import WorkerPool
 from server.routes import chunks, meta, stream, viewer, ws
 from server.settings import Settings
+from server.streaming.window import StreamState
 
 __all__ = ["create_app"]
 
@@ -35,6 +38,28 @@ Every chunk payload is a pure function of (generator version, wire format versio
 options): responses carry a strong ETag and `Cache-Control: immutable`. Errors are JSON
 `{"detail": ..., "field": ...}` where `field` names the offending parameter.
 """
+
+
+def _add_head_routes(router: APIRouter) -> APIRouter:
+    """Give every GET route of ``router`` a HEAD (RFC 9110 9.1): the same endpoint, so the same
+    headers; uvicorn sends no body for a HEAD. Out of the schema, as one operation per path
+    documents it. (The chunk routes have theirs; FastAPI's own /docs and /openapi.json are Starlette
+    routes, which add HEAD.) Idempotent: the routers are module-level and apps may be many."""
+    routes = [route for route in router.routes if isinstance(route, APIRoute)]
+    heads = {route.path for route in routes if "HEAD" in (route.methods or ())}
+    for route in routes:
+        if "GET" in (route.methods or ()) and route.path not in heads:
+            router.add_api_route(
+                route.path.removeprefix(router.prefix),
+                route.endpoint,
+                methods=["HEAD"],
+                response_model=route.response_model,
+                response_class=route.response_class,
+                dependencies=route.dependencies,
+                include_in_schema=False,
+                name=f"{route.name}_head",
+            )
+    return router
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -70,6 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 failure_threshold=settings.redis_failure_threshold,
                 cooldown=settings.redis_cooldown,
                 metrics=shared_metrics,
+                mac_key=settings.redis_mac_key_bytes(),
             )
             if settings.redis_url and shared_metrics is not None
             else None
@@ -105,9 +131,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.cache = cache
         app.state.chunks = service
         app.state.shared_cache = shared
+        # SIGTERM/SIGINT first drain the WebSockets and streams, then reach uvicorn (docs/streaming.md)
+        restore_signals = StreamState.of(app).drain.install()
         try:
             yield
         finally:
+            restore_signals()
             if trimmer is not None:
                 trimmer.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
@@ -131,10 +160,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.blocks_json = meta.blocks_json()
     install_error_handlers(app)
     app.include_router(chunks.router)
-    app.include_router(meta.router)
-    app.include_router(stream.router)
+    app.include_router(_add_head_routes(meta.router))
+    app.include_router(_add_head_routes(stream.router))
     app.include_router(ws.router)
-    viewer.include_viewer(app)
+    viewer.include_viewer(app, _add_head_routes(viewer.router))
+    # The map route states the default limits (routers are shared by every app): this app's own
+    # go into its schema (FastAPI's documented way to extend the OpenAPI document).
+    default_openapi = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            meta.describe_map_limits(default_openapi(), settings)
+        return app.openapi_schema or default_openapi()
+
+    app.openapi = openapi  # type: ignore[method-assign]
     # Outermost last: RequestLimitsMiddleware -> CORS (if any) -> ChunkEndpoint -> Metrics -> FastAPI.
     # The chunk endpoint counts its own requests in the latency histogram, so that the many
     # requests an overloaded server refuses pay for no more layers than they must.

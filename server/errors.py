@@ -16,6 +16,8 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match, Mount
+from starlette.types import Scope
 
 from worldgen.errors import WorldgenError
 
@@ -26,6 +28,7 @@ __all__ = [
     "Overloaded",
     "ServiceUnavailable",
     "WorkerCrashed",
+    "allowed_methods",
     "field_of_loc",
     "install_error_handlers",
     "unavailable_response",
@@ -77,9 +80,7 @@ def field_of_loc(loc: tuple[int | str, ...] | list[int | str]) -> str | None:
     return ".".join(names) or None
 
 
-def _error(
-    status: int, detail: str, field: str | None, headers: dict[str, str] | None = None
-) -> JSONResponse:
+def _error(status: int, detail: str, field: str | None, headers: dict[str, str] | None = None) -> JSONResponse:
     return JSONResponse({"detail": detail, "field": field}, status_code=status, headers=headers)
 
 
@@ -131,7 +132,35 @@ async def _unavailable_handler(request: Request, exc: Exception) -> JSONResponse
 
 async def _http_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
-    return _error(exc.status_code, str(exc.detail), None, dict(exc.headers or {}))
+    headers = dict(exc.headers or {})
+    if exc.status_code == 405:
+        # Starlette names the methods of the one route it tried; RFC 9110 15.5.6 wants all of the path's.
+        headers = {k: v for k, v in headers.items() if k.lower() != "allow"}
+        headers["Allow"] = ", ".join(allowed_methods(request.app, request.scope))
+    return _error(exc.status_code, str(exc.detail), None, headers)
+
+
+_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+
+
+def allowed_methods(app: FastAPI, scope: Scope) -> list[str]:
+    """Every method some route of ``app`` answers at ``scope``'s path (a static mount: GET, HEAD)."""
+    methods: list[str] = []
+    for method in _METHODS:
+        probe: Scope = {
+            "type": "http",
+            "method": method,
+            "path": scope["path"],
+            "root_path": scope.get("app_root_path", scope.get("root_path", "")),
+            "headers": [],
+        }
+        for route in app.router.routes:
+            match, _ = route.matches(probe)
+            if match is Match.FULL:
+                if not isinstance(route, Mount) or method in ("GET", "HEAD"):
+                    methods.append(method)
+                break
+    return methods
 
 
 async def _failed_handler(request: Request, exc: Exception) -> JSONResponse:

@@ -8,9 +8,11 @@ the environment at import time.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from typing import Annotated, Any, Literal
+from urllib.parse import parse_qsl, quote, urlencode, urlsplit, urlunsplit
 
-from pydantic import Field, field_validator
+from pydantic import Field, SecretStr, ValidationInfo, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 __all__ = ["Settings"]
@@ -18,6 +20,41 @@ __all__ = ["Settings"]
 
 def _default_workers() -> int:
     return os.cpu_count() or 1
+
+
+MIN_MAC_KEY_CHARS = 16
+
+
+def _secret_text(value: Any) -> str | None:
+    if value is None:
+        return None
+    text = value.get_secret_value() if isinstance(value, SecretStr) else str(value)
+    return text or None
+
+
+def _read_secret(path: Any, what: str) -> str:
+    """A secret file's text without its trailing newline (as `echo ... > file` writes it)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8").rstrip("\r\n")
+    except OSError as exc:
+        raise ValueError(f"{what}: cannot read {path}: {exc.strerror or exc}") from None
+    if not text:
+        raise ValueError(f"{what}: {path} is empty")
+    return text
+
+
+def _url_with_password(url: str, password: str) -> str:
+    """``url`` with ``password`` for AUTH: in the userinfo (redis://, rediss://) or, for unix://, as
+    redis-py's ``password`` query argument. A URL that already has a password is kept as it is."""
+    parts = urlsplit(url)
+    if parts.password or any(k == "password" for k, _ in parse_qsl(parts.query)):
+        return url
+    if parts.scheme == "unix":
+        base, _, query = url.partition("?")
+        return f"{base}?{urlencode([*parse_qsl(query), ('password', password)])}"
+    user = quote(parts.username or "", safe="")
+    host = parts.netloc.rpartition("@")[2]
+    return urlunsplit(parts._replace(netloc=f"{user}:{quote(password, safe='')}@{host}"))
 
 
 class Settings(BaseSettings):
@@ -32,9 +69,11 @@ class Settings(BaseSettings):
     forwarded_allow_ips: str = Field(
         default="127.0.0.1",
         description=(
-            "Proxies whose X-Forwarded-For names the client (comma-separated addresses or *); the per-client "
-            "stream and WebSocket limits count that address. Set it to the proxy's address (or * on a private "
-            "network) behind nginx, else every player shares the proxy's limits"
+            "Proxies whose X-Forwarded-For names the client (comma-separated addresses or CIDR networks, or *); "
+            "the client is the rightmost entry that is not one of them, and the per-client stream and WebSocket "
+            "limits count that address. Behind nginx set it to nginx's address or network (docker/nginx.conf "
+            "overwrites the header with the address that connected), else every player shares the proxy's "
+            "limits. Never *: uvicorn then believes the leftmost entry, which the client wrote"
         ),
     )
     cors_origins: Annotated[list[str], NoDecode] = Field(
@@ -105,6 +144,12 @@ class Settings(BaseSettings):
     max_map_scale: int = Field(
         default=16, ge=1, le=256, description="Largest map.png scale (voxels per pixel)"
     )
+    max_map_builds: int = Field(
+        default=2, ge=1, description="Different map.png images built at once; beyond: 503 + Retry-After"
+    )
+    maps_per_client: int = Field(
+        default=1, ge=1, description="Concurrent map.png builds per client address; beyond: 429 + Retry-After"
+    )
 
     # -- streaming (owned by the stream/WS routes) --------------------------------------------
     max_radius: int = Field(default=8, ge=0, le=32, description="Largest stream/WS radius in chunks")
@@ -145,7 +190,9 @@ class Settings(BaseSettings):
 
     # -- shared cache (server/core/shared_cache.py; see docs/deploy.md) ------------------------------
     redis_url: str | None = Field(
-        default=None, description="Redis URL of the cache shared by replicas, e.g. redis://redis:6379/0 (none: off)"
+        default=None,
+        repr=False,  # it may hold the password (WORLDGEN_REDIS_PASSWORD is put into it)
+        description="Redis URL of the cache shared by replicas, e.g. redis://redis:6379/0 (none: off)",
     )
     redis_ttl: int = Field(default=7 * 24 * 3600, ge=1, description="Seconds a body is kept in Redis")
     redis_max_body_bytes: int = Field(
@@ -156,11 +203,67 @@ class Settings(BaseSettings):
         default=5, ge=1, description="Consecutive Redis failures that open the circuit breaker"
     )
     redis_cooldown: float = Field(default=10.0, gt=0, description="Seconds the breaker skips Redis once open")
+    # >>> shared cache secrets (docs/deploy.md, "Securing Redis")
+    # (each *_file before its secret: the secret's validator reads the file)
+    redis_password_file: Path | None = Field(
+        default=None, description="File holding the Redis password (a secret; used when redis_password is unset)"
+    )
+    redis_password: SecretStr | None = Field(
+        default=None,
+        validate_default=True,
+        description="Redis password (AUTH); put into WORLDGEN_REDIS_URL unless that already has one",
+    )
+    redis_mac_key_file: Path | None = Field(
+        default=None, description="File holding the MAC key (a secret; used when redis_mac_key is unset)"
+    )
+    redis_mac_key: SecretStr | None = Field(
+        default=None,
+        validate_default=True,
+        description=f"Secret the replicas share to sign (keyed BLAKE2b) and verify the bodies they store in Redis, "
+        f"at least {MIN_MAC_KEY_CHARS} characters; required with WORLDGEN_REDIS_URL",
+    )
+    # <<< shared cache secrets
 
     # -- logging ------------------------------------------------------------------------------
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
     json_logs: bool = False
     access_log: bool = Field(default=False, description="Log every request (costs ~10% throughput)")
+
+    @field_validator("redis_password", "redis_mac_key", mode="after")
+    @classmethod
+    def _redis_secret(cls, value: SecretStr | None, info: ValidationInfo) -> SecretStr | None:
+        """A secret from its setting, else from its file; the MAC key is required with a Redis URL.
+        (Field validators, so that an error shows the masked secret, never the other settings.)"""
+        name = info.field_name
+        assert name is not None
+        env = f"WORLDGEN_{name.upper()}"
+        if _secret_text(value) is None:
+            path = info.data.get(f"{name}_file")
+            value = SecretStr(_read_secret(path, f"{env}_FILE")) if path else None
+        if name == "redis_mac_key" and info.data.get("redis_url"):
+            if value is None:
+                raise ValueError(
+                    f"WORLDGEN_REDIS_URL is set but there is no {env} (or {env}_FILE): the replicas sign and "
+                    "verify what they store in Redis with a secret they share; make one with "
+                    "`python3 -c 'import secrets; print(secrets.token_hex(32))'` (docs/deploy.md)"
+                )
+            if len(value.get_secret_value()) < MIN_MAC_KEY_CHARS:
+                raise ValueError(f"{env} must have at least {MIN_MAC_KEY_CHARS} characters")
+            if value.get_secret_value().upper().startswith("REPLACE-ME"):
+                raise ValueError(f"{env} is the placeholder of docker/k8s/secret.yaml: put a random secret there")
+        return value
+
+    @model_validator(mode="after")
+    def _redis_url_with_password(self) -> Settings:
+        """Put the Redis password into the URL the client connects with (unless the URL has one)."""
+        password = _secret_text(self.redis_password)
+        if self.redis_url and password is not None:
+            object.__setattr__(self, "redis_url", _url_with_password(self.redis_url, password))  # frozen
+        return self
+
+    def redis_mac_key_bytes(self) -> bytes | None:
+        """The shared MAC key for :class:`~server.core.shared_cache.SharedCache` (``mac_key=``)."""
+        return None if self.redis_mac_key is None else self.redis_mac_key.get_secret_value().encode()
 
     @field_validator("cors_origins", mode="before")
     @classmethod

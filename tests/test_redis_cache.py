@@ -2,12 +2,14 @@
 
 Each test that needs Redis gets its own redis-server (random free port, no persistence, daemonized
 with a pidfile) and stops it at the end whatever happens. Outages are real: the process is killed
-(down) or SIGSTOPped (slow: connections are accepted by the kernel but never answered).
+(down) or SIGSTOPped (slow: connections are accepted by the kernel but never answered). Poisoning
+is real too: wrong bytes are written straight into Redis under the keys the replicas read.
 """
 
 from __future__ import annotations
 
 import asyncio
+import logging
 import os
 import re
 import shutil
@@ -25,7 +27,16 @@ import redis
 from prometheus_client import CollectorRegistry
 from server_fixtures import RunningServer, free_port, start_server
 
-from server.core.shared_cache import BreakerState, CircuitBreaker, SharedCache, SharedCacheMetrics
+from server.core.shared_cache import (
+    MAGIC,
+    BreakerState,
+    CircuitBreaker,
+    SharedCache,
+    SharedCacheMetrics,
+    derive_mac_key,
+    tagged,
+)
+from server.settings import Settings
 from worldgen import World
 
 pytestmark = [
@@ -38,6 +49,7 @@ pytestmark = [
 
 SEED = "hello"
 MESH = "/v1/worlds/hello/chunks/{x}/{y}/{z}/mesh"
+MAC_KEY = "test-mac-key-0123456789abcdef"  # the secret the test replicas share
 
 
 # -- a real redis-server ------------------------------------------------------------------------
@@ -46,9 +58,11 @@ class RedisServer:
     port: int
     pidfile: Path
     workdir: Path
+    password: str | None = None
 
     @property
     def url(self) -> str:
+        """The URL without the password (the replicas get it as WORLDGEN_REDIS_PASSWORD)."""
         return f"redis://127.0.0.1:{self.port}/0"
 
     @property
@@ -59,12 +73,14 @@ class RedisServer:
             return None
 
     def client(self) -> redis.Redis:
-        return redis.Redis(host="127.0.0.1", port=self.port, socket_timeout=2)
+        return redis.Redis(host="127.0.0.1", port=self.port, socket_timeout=2, password=self.password)
 
     def start(self) -> None:
+        auth = [] if self.password is None else ["--requirepass", self.password]
         subprocess.run(
             [
                 "redis-server",
+                *auth,
                 "--bind", "127.0.0.1",
                 "--port", str(self.port),
                 "--save", "",
@@ -133,7 +149,19 @@ def redis_server(tmp_path: Path) -> Iterator[RedisServer]:
         server.kill()
 
 
+@pytest.fixture
+def locked_redis(tmp_path: Path) -> Iterator[RedisServer]:
+    """A redis-server that requires a password (``--requirepass``), as every shipped deployment runs it."""
+    server = RedisServer(free_port(), tmp_path / "redis.pid", tmp_path, password="s3cret-redis-pw")
+    server.start()
+    try:
+        yield server
+    finally:
+        server.kill()
+
+
 def _cache(server: RedisServer, **kw: object) -> SharedCache:
+    kw.setdefault("mac_key", MAC_KEY)
     return SharedCache(server.url, metrics=SharedCacheMetrics(CollectorRegistry()), **kw)  # type: ignore[arg-type]
 
 
@@ -217,9 +245,11 @@ def test_round_trip_ttl_prefix_and_size_cap(redis_server: RedisServer) -> None:
 
     asyncio.run(run())
     r = redis_server.client()
-    assert r.get('worldgen:"e1"') == b"\x00body\xff"
-    assert 0 < r.ttl('worldgen:"e1"') <= 123
-    assert not r.exists('worldgen:"big"')
+    key = 'worldgen:mac1:"e1"'  # tagged values have their own prefix: older replicas never read them
+    assert r.get(key) == tagged(derive_mac_key(MAC_KEY), key, b"\x00body\xff")
+    assert r.get(key).startswith(MAGIC)  # type: ignore[union-attr]
+    assert 0 < r.ttl(key) <= 123
+    assert not r.exists('worldgen:mac1:"big"')
 
 
 def test_redis_down_is_a_fast_miss_then_the_breaker_skips_it_then_recovers(redis_server: RedisServer) -> None:
@@ -290,7 +320,7 @@ def _metric(server: RunningServer, name: str) -> float:
 @pytest.fixture
 def replicas(redis_server: RedisServer) -> Iterator[tuple[RunningServer, RunningServer]]:
     settings: dict[str, Any] = {"workers": 1, "redis_url": redis_server.url, "redis_timeout": 0.2,
-                "redis_failure_threshold": 3, "redis_cooldown": 60.0}
+                "redis_failure_threshold": 3, "redis_cooldown": 60.0, "redis_mac_key": MAC_KEY}
     a = start_server(**settings)
     try:
         b = start_server(**settings)
@@ -318,7 +348,8 @@ def test_a_chunk_built_by_one_replica_is_a_redis_hit_on_the_other(
     assert _metric(b, "worldgen_shared_cache_stores_total") == 0  # B did not build it
     assert ra.content == rb.content == world.chunk_mesh(3, 2, -5)
     assert ra.headers["etag"] == rb.headers["etag"]
-    assert redis_server.client().get("worldgen:" + ra.headers["etag"]) == ra.content
+    stored = redis_server.client().get("worldgen:mac1:" + ra.headers["etag"])
+    assert stored is not None and stored.startswith(MAGIC) and stored.endswith(ra.content)  # tagged
     # compressed variants are made by each replica from the shared identity bytes
     rz = httpx.get(b.url + path, headers={"Accept-Encoding": "gzip"}, timeout=30)
     assert rz.headers["content-encoding"] == "gzip" and rz.content == ra.content
@@ -358,3 +389,192 @@ def test_requests_are_served_while_redis_is_stalled(
     errors = sum(_metric(a, f'worldgen_shared_cache_errors_total{{op="{op}"}}') for op in ("get", "set"))
     assert errors == 3  # the threshold: timeouts of gets and of the sets after builds
     assert _metric(a, "worldgen_shared_cache_breaker_state") == 1
+
+
+# -- integrity: nothing read from Redis is served unverified (issue 15, item 11) -------------------
+class _Records(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.records: list[logging.LogRecord] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.records.append(record)
+
+
+def _redis_key(server: RedisServer, etag: str) -> str:
+    """The Redis key a replica stored ``etag``'s body under (whatever its prefix)."""
+    keys = [k.decode() for k in server.client().scan_iter(count=1000) if k.decode().endswith(etag)]
+    assert len(keys) == 1, keys
+    return keys[0]
+
+
+def test_untagged_and_mistagged_values_are_misses_counted_and_warned_about_rate_limited(
+    redis_server: RedisServer,
+) -> None:
+    now = [0.0]
+    handler = _Records()
+    logger = logging.getLogger("server.shared_cache")
+    logger.addHandler(handler)
+
+    async def run() -> None:
+        cache = _cache(redis_server, warn_interval=60.0, clock=lambda: now[0])
+        other = _cache(redis_server, mac_key="another-key-0123456789")
+        r = redis_server.client()
+        try:
+            assert await cache.put('"good"', b"right bytes")
+            good = r.get(cache.key('"good"'))
+            assert good is not None
+            r.set(cache.key('"old"'), b"right bytes")  # untagged: an older replica's (or anyone's) write
+            r.set(cache.key('"short"'), MAGIC + b"x")  # too short to hold a tag
+            r.set(cache.key('"swap"'), good)  # a valid value, under another key
+            assert await other.put('"forged"', b"wrong bytes")  # a well-formed tag, with a key we do not share
+            flipped = bytearray(good)
+            flipped[-1] ^= 1
+            r.set(cache.key('"flip"'), bytes(flipped))  # one bit of the body changed
+            for etag in ('"old"', '"short"', '"swap"', '"forged"', '"flip"'):
+                assert await cache.get(etag) is None, etag
+            now[0] = 61.0  # the next rejection after the interval is logged again, with the count
+            assert await cache.get('"old"') is None
+            assert await cache.get('"good"') == b"right bytes"
+            # a rebuilt body stored over the poison verifies again
+            assert await cache.put('"flip"', b"right bytes") and await cache.get('"flip"') == b"right bytes"
+        finally:
+            await cache.close()
+            await other.close()
+        assert _value(cache, "worldgen_shared_cache_rejected_total", reason="untagged") == 3
+        assert _value(cache, "worldgen_shared_cache_rejected_total", reason="mac") == 3
+        assert _value(cache, "worldgen_shared_cache_misses_total") == 6  # a rejection is a miss
+        assert _value(cache, "worldgen_shared_cache_hits_total") == 2
+
+    try:
+        asyncio.run(run())
+    finally:
+        logger.removeHandler(handler)
+    warnings = [rec.getMessage() for rec in handler.records if "rejected" in rec.getMessage()]
+    assert len(warnings) == 2, warnings  # six rejections, one warning per interval
+    assert 'worldgen:mac1:"old"' in warnings[0] and "untagged" in warnings[0]  # names the key
+    assert "4 more rejected" in warnings[1]
+
+
+def test_a_wrong_body_written_straight_into_redis_is_refused_and_the_replica_serves_the_right_bytes(
+    replicas: tuple[RunningServer, RunningServer], redis_server: RedisServer, world: World
+) -> None:
+    a, b = replicas
+    identity = {"Accept-Encoding": "identity"}
+    r = redis_server.client()
+    cases = [
+        # (chunk, what is written over the body replica A stored)
+        ((4, 2, 6), lambda key, right, wrong: wrong),  # raw bytes: a real mesh, of another chunk
+        ((4, 2, 7), lambda key, right, wrong: tagged(derive_mac_key("attacker-key-0123456789"), key, wrong)),
+        ((4, 2, 8), lambda key, right, wrong: right[:-1] + bytes([right[-1] ^ 1])),  # one bit flipped
+    ]
+    for i, ((x, y, z), poison) in enumerate(cases, start=1):
+        path = MESH.format(x=x, y=y, z=z)
+        ra = httpx.get(a.url + path, headers=identity, timeout=30)  # A builds it and stores it in Redis
+        assert ra.status_code == 200
+        etag = ra.headers["etag"]
+        key = _redis_key(redis_server, etag)
+        right = r.get(key)
+        assert right is not None
+        wrong = world.chunk_mesh(x + 1, y, z)
+        assert wrong != ra.content
+        r.set(key, poison(key, right, wrong))
+        rb = httpx.get(b.url + path, headers=identity, timeout=30)
+        assert rb.status_code == 200
+        assert rb.content == world.chunk_mesh(x, y, z), f"case {i}: B served the poisoned bytes"
+        assert rb.headers["etag"] == etag
+        assert _metric(b, "worldgen_shared_cache_hits_total") == 0
+        assert r.get(key) == right, "B rebuilt the body and stored the right value over the poison"
+    assert _metric(b, 'worldgen_shared_cache_rejected_total{reason="untagged"}') == 1
+    assert _metric(b, 'worldgen_shared_cache_rejected_total{reason="mac"}') == 2
+    assert _metric(b, "worldgen_shared_cache_stores_total") == 3
+
+
+def test_a_valid_value_copied_under_another_key_is_refused(
+    replicas: tuple[RunningServer, RunningServer], redis_server: RedisServer, world: World
+) -> None:
+    """The tag binds the key: a replica's own value of one chunk, replayed under another chunk's key."""
+    a, b = replicas
+    identity = {"Accept-Encoding": "identity"}
+    r = redis_server.client()
+    one = httpx.get(a.url + MESH.format(x=9, y=2, z=9), headers=identity, timeout=30)
+    two = httpx.get(a.url + MESH.format(x=9, y=2, z=10), headers=identity, timeout=30)
+    key_one, key_two = _redis_key(redis_server, one.headers["etag"]), _redis_key(redis_server, two.headers["etag"])
+    r.set(key_two, r.get(key_one))  # type: ignore[arg-type]
+    rb = httpx.get(b.url + MESH.format(x=9, y=2, z=10), headers=identity, timeout=30)
+    assert rb.status_code == 200 and rb.content == world.chunk_mesh(9, 2, 10) == two.content
+    assert _metric(b, 'worldgen_shared_cache_rejected_total{reason="mac"}') == 1
+
+
+def test_replicas_sign_with_the_shared_key_so_a_forger_without_it_is_refused(
+    replicas: tuple[RunningServer, RunningServer], redis_server: RedisServer, world: World
+) -> None:
+    a, b = replicas
+    identity = {"Accept-Encoding": "identity"}
+    r = redis_server.client()
+    ra = httpx.get(a.url + MESH.format(x=12, y=2, z=3), headers=identity, timeout=30)
+    key = _redis_key(redis_server, ra.headers["etag"])
+    assert r.get(key) == tagged(derive_mac_key(MAC_KEY), key, ra.content)  # signed with WORLDGEN_REDIS_MAC_KEY
+    # a forger who knows the format and the key, but not the secret: the unkeyed checksum
+    r.set(key, tagged(b"", key, world.chunk_mesh(13, 2, 3)))
+    rb = httpx.get(b.url + MESH.format(x=12, y=2, z=3), headers=identity, timeout=30)
+    assert rb.content == world.chunk_mesh(12, 2, 3)
+    assert _metric(b, 'worldgen_shared_cache_rejected_total{reason="mac"}') == 1
+
+
+# -- a Redis that requires a password --------------------------------------------------------------
+def test_settings_refuse_a_redis_url_without_a_mac_key_and_read_the_secret_files(tmp_path: Path) -> None:
+    from pydantic import ValidationError
+
+    assert Settings().redis_url is None  # no Redis, no key needed
+    with pytest.raises(ValidationError, match="WORLDGEN_REDIS_MAC_KEY"):
+        Settings(redis_url="redis://redis:6379/0")
+    with pytest.raises(ValidationError, match="at least 16 characters"):
+        Settings(redis_url="redis://redis:6379/0", redis_mac_key="too-short")
+    with pytest.raises(ValidationError, match="cannot read"):
+        Settings(redis_url="redis://redis:6379/0", redis_mac_key_file=tmp_path / "missing")
+    (tmp_path / "password").write_text("p@ss/wo:rd\n")
+    (tmp_path / "mac_key").write_text("k" * 32 + "\n")
+    s = Settings(
+        redis_url="redis://redis:6379/0",
+        redis_password_file=tmp_path / "password",
+        redis_mac_key_file=tmp_path / "mac_key",
+    )
+    assert s.redis_url == "redis://:p%40ss%2Fwo%3Ard@redis:6379/0"  # what redis-py authenticates with
+    assert s.redis_mac_key_bytes() == b"k" * 32
+    assert "p%40ss" not in repr(s) and "p@ss" not in repr(s) and "kkkk" not in repr(s)
+    assert Settings(redis_url="redis://:own@r/0", redis_password="other", redis_mac_key="k" * 16).redis_url == (
+        "redis://:own@r/0"
+    )
+
+
+def test_a_password_protected_redis_works_with_the_password_and_a_wrong_one_costs_no_request(
+    locked_redis: RedisServer, world: World
+) -> None:
+    assert locked_redis.password is not None
+    with pytest.raises(redis.RedisError):  # Redis refuses clients without the password
+        redis.Redis(host="127.0.0.1", port=locked_redis.port, socket_timeout=2).set("worldgen:x", b"y")
+    secret = locked_redis.workdir / "redis_password"
+    secret.write_text(locked_redis.password + "\n")  # as compose, swarm and Kubernetes mount it
+    base: dict[str, Any] = {"workers": 1, "redis_url": locked_redis.url, "redis_timeout": 0.2,
+                            "redis_failure_threshold": 2, "redis_cooldown": 60.0, "redis_mac_key": MAC_KEY}
+    identity = {"Accept-Encoding": "identity"}
+    path = MESH.format(x=6, y=2, z=-6)
+    with start_server(**base, redis_password_file=str(secret)) as a:
+        ra = httpx.get(a.url + path, headers=identity, timeout=30)
+        assert ra.status_code == 200 and ra.content == world.chunk_mesh(6, 2, -6)
+        assert _metric(a, "worldgen_shared_cache_stores_total") == 1
+        assert _metric(a, 'worldgen_shared_cache_errors_total{op="get"}') == 0
+    with start_server(**base, redis_password=locked_redis.password) as b:
+        rb = httpx.get(b.url + path, headers=identity, timeout=30)
+        assert rb.status_code == 200 and rb.content == ra.content
+        assert _metric(b, "worldgen_shared_cache_hits_total") == 1  # A's body, through AUTH
+    with start_server(**base, redis_password="not-the-password") as c:
+        for x in range(4):
+            rc = httpx.get(c.url + MESH.format(x=x, y=2, z=-6), headers=identity, timeout=30)
+            assert rc.status_code == 200 and rc.content == world.chunk_mesh(x, 2, -6)
+        assert _metric(c, "worldgen_shared_cache_hits_total") == 0
+        assert _metric(c, "worldgen_shared_cache_degraded_total") == 4
+        errors = sum(_metric(c, f'worldgen_shared_cache_errors_total{{op="{op}"}}') for op in ("get", "set"))
+        assert errors == 2  # the threshold (the first get and the set after its build): then the breaker opened
+        assert _metric(c, "worldgen_shared_cache_breaker_state") == 1

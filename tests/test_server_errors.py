@@ -53,7 +53,7 @@ CASES: list[tuple[str, int, str | None]] = [
     (f"{MAP}?scale=999", 422, "scale"),
     (f"{MAP}?x0=abc", 422, "x0"),
     (f"{MAP}?z0=99999999999", 422, "z0"),
-    (f"{MAP}?x0=29999990&width=64", 422, "width"),
+    (f"{MAP}?x0=29999990&width=64", 422, "x0"),
     # the first bad parameter is named when several are bad
     (f"{M}/abc/0/0/mesh?layout=bogus", 422, "cx"),
     # unknown routes and methods

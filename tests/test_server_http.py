@@ -180,6 +180,12 @@ def test_single_flight_over_http(server: RunningServer) -> None:  # noqa: F811
         assert all(r.status_code == 200 for r in rs)
         return [r.content for r in rs]
 
+    # The server is shared: let whatever earlier tests left in flight finish first.
+    import time
+
+    deadline = time.monotonic() + 30
+    while (pool.running() or pool.queue_depth()) and time.monotonic() < deadline:
+        time.sleep(0.05)
     before = pool.submitted
     bodies = asyncio.run(burst())
     assert len(set(bodies)) == 1

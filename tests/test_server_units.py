@@ -69,6 +69,56 @@ def test_negotiate_encoding() -> None:
     assert negotiate_encoding("br, identity") == "identity"
 
 
+@pytest.mark.parametrize(
+    ("accept", "coding"),
+    [
+        ("gzip;q=0.5, zstd;q=0.1", "gzip"),  # the highest q wins, not the server's preference
+        ("zstd;q=0.1, gzip;q=0.5", "gzip"),
+        ("gzip;q=0.5, zstd;q=0.5", "zstd"),  # a tie: zstd > gzip
+        ("gzip, zstd", "zstd"),
+        ("zstd;q=0.001, gzip;q=0", "zstd"),
+        ("x-gzip", "gzip"),  # RFC 9110 8.4.1.3
+        ("X-GZIP;q=0.9, zstd;q=0.8", "gzip"),
+        ("gzip;q=0, x-gzip", "gzip"),
+        ("gzip;q=0.5, identity", "identity"),  # identity named with a higher q
+        ("gzip;q=0.5, identity;q=0.5", "gzip"),
+        ("*;q=0.3, zstd;q=0.2", "gzip"),  # "*" stands for gzip when gzip is not named
+        ("*, gzip;q=0", "identity"),
+        ("gzip;q=2", "identity"),  # not a qvalue
+        ("gzip;q=nan, zstd;q=inf", "identity"),
+        ("gzip ; q=0.7 , zstd ; q=0.6", "gzip"),
+        (", ,gzip", "gzip"),
+    ],
+)
+def test_negotiate_encoding_by_q_values(accept: str, coding: str) -> None:
+    assert negotiate_encoding(accept) == coding
+
+
+@pytest.mark.parametrize("encoding", ["gzip", "zstd"])
+def test_a_variant_not_smaller_than_identity_is_not_used(encoding: str) -> None:
+    import asyncio
+    import random
+
+    from server.core.service import ChunkService
+    from server.metrics import Metrics
+
+    cache = ResponseCache(1 << 20)
+    service = ChunkService(None, cache, Metrics())  # type: ignore[arg-type]
+    noise = Body(random.Random(3).randbytes(4096), '"noise"')  # incompressible: a coding only adds bytes
+    tiny = Body(b"VXWM", '"tiny"')
+    mesh = Body(bytes(4096), '"zeros"')
+    for body in (noise, tiny, mesh):
+        cache.put(body)
+
+    async def run() -> list[tuple[str, bytes]]:
+        return [await service.variant(b, encoding) for b in (noise, tiny, mesh, noise)]  # type: ignore[arg-type]
+
+    (n, n_data), (t, t_data), (m, m_data), (again, again_data) = asyncio.run(run())
+    assert (n, n_data) == ("identity", noise.data) == (again, again_data)  # decided once, kept
+    assert (t, t_data) == ("identity", tiny.data)
+    assert m == encoding and len(m_data) < len(mesh.data)
+
+
 def test_etag_matching_and_variants() -> None:
     assert variant_etag('"abc"', "gzip") == '"abc-gzip"'
     assert variant_etag('"abc"', "identity") == '"abc"'

@@ -71,3 +71,33 @@ def test_cli_map_rejects_bad_sizes(tmp_path: Path, capsys: object) -> None:
     assert main(["map", "--size", "0", "-o", str(tmp_path / "x.png"), "-q"]) == 2
     assert not (tmp_path / "x.png").exists()
     assert main(["map", "--scale", "100000", "-o", str(tmp_path / "x.png"), "-q"]) == 2
+
+
+def test_a_map_built_in_bands_is_byte_identical(world: World) -> None:
+    """The server builds a map as bands of rows (short jobs) and encodes them once: the same PNG
+    bytes as render_map, for any band height (a band shades its first row from the row above)."""
+    from worldgen.preview import encode_map, map_bands
+
+    for x0, z0, width, height, scale in ((-100, 50, 37, 23, 3), (5, 5, 300, 7, 2), (0, 0, 1, 1, 1), (7, 0, 64, 64, 16)):
+        whole = world.render_map(x0, z0, width, height, scale)
+        for band_pixels in (1, 37, 100, 65536):
+            lines = b"".join(
+                world.render_map_band(x0, z0, width, height, scale, j0, rows)
+                for j0, rows in map_bands(width, height, band_pixels)
+            )
+            assert encode_map(width, height, lines) == whole, (x0, z0, width, height, scale, band_pixels)
+
+
+def test_a_band_of_the_largest_map_is_a_short_job(world: World) -> None:
+    """Each band of a 1024 x 1024 scale-16 map is ~65k pixels: ~0.2 s, far inside the 30 s job
+    timeout (a whole map is 16 bands)."""
+    import time
+
+    from worldgen.preview import map_bands
+
+    bands = map_bands(1024, 1024)
+    assert len(bands) == 16 and all(rows == 64 for _, rows in bands)
+    world.render_map_band(7, 0, 1024, 1024, 16, 64, 1)  # compiled / loaded
+    t0 = time.perf_counter()
+    world.render_map_band(7, 0, 1024, 1024, 16, 64, 64)
+    assert time.perf_counter() - t0 < 5.0

@@ -20,11 +20,25 @@ from .errors import OptionError
 from .png import encode_png
 from .terrain import SEA_LEVEL, SNOW_LINE, column_grid
 
-__all__ = ["MAX_MAP_PIXELS", "MAX_MAP_SCALE", "MAX_MAP_SIDE", "check_map_region", "render_map", "sample_columns"]
+__all__ = [
+    "MAP_BAND_PIXELS",
+    "MAX_MAP_PIXELS",
+    "MAX_MAP_SCALE",
+    "MAX_MAP_SIDE",
+    "check_map_region",
+    "encode_map",
+    "map_band_rows",
+    "map_bands",
+    "render_map",
+    "render_map_band",
+    "sample_columns",
+]
 
 MAX_MAP_SIDE = 4096
 MAX_MAP_PIXELS = 4096 * 4096
 MAX_MAP_SCALE = 256
+MAP_BAND_PIXELS = 65536
+"""Pixels per band of a map built in parts (:func:`render_map_band`): ~0.2 s of one core."""
 
 
 @njit(cache=True)
@@ -127,3 +141,51 @@ def render_map(
         if progress is not None:
             progress(j0 + rows, height)
     return encode_png(_colorize(hgt, gnd, bio, tmp, scale))
+
+
+# -- a map in bands ---------------------------------------------------------------------------
+# A map of many pixels takes seconds; a server builds it as full-width bands of rows, each its own
+# short job, and encodes the stitched scanlines once: the same PNG bytes as render_map. A band's
+# hill shading needs the heights of the row above it, so a band samples that row too (the slope of
+# the map's first row and column is 0, as in render_map); colours are per pixel, so a band's
+# pixels equal the whole map's.
+
+
+def map_band_rows(width: int, band_pixels: int = MAP_BAND_PIXELS) -> int:
+    """Rows per band of a map ``width`` pixels wide (at least 1)."""
+    return max(1, band_pixels // width)
+
+
+def map_bands(width: int, height: int, band_pixels: int = MAP_BAND_PIXELS) -> list[tuple[int, int]]:
+    """The (first row, rows) of each band of a ``width x height`` map, top to bottom."""
+    band = map_band_rows(width, band_pixels)
+    return [(j0, min(band, height - j0)) for j0 in range(0, height, band)]
+
+
+def render_map_band(
+    perm: npt.NDArray[np.int64], x0: int, z0: int, width: int, height: int, scale: int, j0: int, rows: int
+) -> bytes:
+    """The PNG scanlines (filter byte 0, then RGB) of rows ``j0 .. j0+rows-1`` of the map
+    :func:`render_map` would draw for the same arguments."""
+    check_map_region(x0, z0, width, height, scale)
+    _check_int("j0", j0, 0, height - 1)
+    _check_int("rows", rows, 1, height - j0)
+    above = 1 if j0 > 0 else 0  # the row above: its heights shade this band's first row
+    n = rows + above
+    hgt = np.empty((n, width))
+    gnd = np.empty((n, width), dtype=np.int64)
+    bio = np.empty((n, width), dtype=np.uint8)
+    tmp = np.empty((n, width))
+    sample_columns(perm, x0, z0 + (j0 - above) * scale, width, n, scale, hgt, gnd, bio, tmp)
+    rgb = _colorize(hgt, gnd, bio, tmp, scale)[above:]
+    lines = np.zeros((rows, 1 + 3 * width), dtype=np.uint8)  # filter type None on every row
+    lines[:, 1:] = rgb.reshape(rows, 3 * width)
+    return lines.tobytes()
+
+
+def encode_map(width: int, height: int, scanlines: bytes) -> bytes:
+    """The PNG of a map from all its bands' scanlines, in order: byte-identical to :func:`render_map`."""
+    if len(scanlines) != height * (1 + 3 * width):
+        raise ValueError(f"expected {height} scanlines of {1 + 3 * width} bytes, got {len(scanlines)} bytes")
+    rgb = np.frombuffer(scanlines, dtype=np.uint8).reshape(height, 1 + 3 * width)[:, 1:]
+    return encode_png(rgb.reshape(height, width, 3))

@@ -248,3 +248,9 @@ class World:
         ``scale`` voxels wide, coloured by biome (water by depth) with hill shading. North (-z) is up."""
         return preview.render_map(self._tables.perm, x0, z0, width, height, scale, progress=progress)
 
+    def render_map_band(self, x0: int, z0: int, width: int, height: int, scale: int, j0: int, rows: int) -> bytes:
+        """The PNG scanlines of rows ``j0 .. j0+rows-1`` of :meth:`render_map`'s map (a map built in
+        bands: ``worldgen.preview.map_bands`` cuts it, ``worldgen.preview.encode_map`` stitches the
+        bands into the same PNG bytes)."""
+        return preview.render_map_band(self._tables.perm, x0, z0, width, height, scale, j0, rows)
+

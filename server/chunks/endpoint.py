@@ -93,13 +93,15 @@ async def _answer(service: ChunkService, metrics: Metrics, scope: Scope, receive
         elif name == b"if-none-match":
             if_none_match = value.decode("latin-1")
     etag = _etag(service, request)
-    encoding = negotiate_encoding(accept)
-    tag = variant_etag(etag, encoding)
-    headers = list(variant_headers(tag, encoding))
-    if etag_matches(if_none_match, tag):
-        await send({"type": "http.response.start", "status": 304, "headers": headers})
-        await send({"type": "http.response.body", "body": b""})
-        return 304
+    wanted = negotiate_encoding(accept)
+    # The identity tag matches too: the server may always select identity (and does for a body
+    # its codings would not shrink), so a client holding it needs nothing more.
+    for encoding in (wanted, "identity") if wanted != "identity" else (wanted,):
+        tag = variant_etag(etag, encoding)
+        if etag_matches(if_none_match, tag):
+            await send({"type": "http.response.start", "status": 304, "headers": list(variant_headers(tag, encoding))})
+            await send({"type": "http.response.body", "body": b""})
+            return 304
     body = service.cached(request.kind, etag)
     if body is None:
         # Under overload most requests end here: refused at once, with no task made for them.
@@ -116,7 +118,8 @@ async def _answer(service: ChunkService, metrics: Metrics, scope: Scope, receive
             return await _send(failure_response(exc, metrics), scope, receive, send)
         if body is None:
             return 499  # the client left (nginx's code for it): its build was withdrawn, nothing sent
-    data = await service.encoded(body, encoding)
+    encoding, data = await service.variant(body, wanted)  # identity if the coding would not shrink it
+    headers = list(variant_headers(variant_etag(etag, encoding), encoding))
     headers.append((b"content-length", b"%d" % len(data)))
     headers.append((b"content-type", request.media_type.encode()))
     await send({"type": "http.response.start", "status": 200, "headers": headers})

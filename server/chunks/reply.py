@@ -37,10 +37,21 @@ _PREFERENCE: tuple[Encoding, ...] = ("zstd", "gzip")
 
 
 def negotiate_encoding(accept_encoding: str | None) -> Encoding:
-    """Pick zstd, then gzip, when accepted with q > 0; otherwise identity."""
+    """The coding ``Accept-Encoding`` prefers (RFC 9110 12.5.3): the highest q among zstd and gzip
+    (``x-gzip`` is gzip, 8.4.1.3; ``*`` stands for gzip when it is not named), ties going to the
+    server's preference zstd > gzip; identity when neither is accepted with q > 0, or when identity
+    itself is named with a higher q."""
     if not accept_encoding:
         return "identity"
     return _negotiate(accept_encoding)
+
+
+def _qvalue(text: str) -> float:
+    try:
+        q = float(text)
+    except ValueError:
+        return 0.0
+    return q if 0.0 <= q <= 1.0 else 0.0  # NaN, inf and out-of-range values are not qvalues
 
 
 @functools.lru_cache(maxsize=256)
@@ -48,21 +59,27 @@ def _negotiate(accept_encoding: str) -> Encoding:
     accepted: dict[str, float] = {}
     for item in accept_encoding.split(","):
         name, _, params = item.strip().partition(";")
+        name = name.strip().lower()
+        if not name:
+            continue
+        if name == "x-gzip":
+            name = "gzip"
         q = 1.0
         for param in params.split(";"):
             key, _, value = param.strip().partition("=")
             if key.strip().lower() == "q":
-                try:
-                    q = float(value)
-                except ValueError:
-                    q = 0.0
-        accepted[name.strip().lower()] = q
-    for enc in _PREFERENCE:
-        if accepted.get(enc, 0.0) > 0:
-            return enc
-    if accepted.get("*", 0.0) > 0 and "gzip" not in accepted:
-        return "gzip"
-    return "identity"
+                q = _qvalue(value.strip())
+        accepted[name] = max(q, accepted.get(name, 0.0))
+    star = accepted.get("*")
+    best: Encoding = "identity"
+    best_q = 0.0
+    for enc in _PREFERENCE:  # most preferred first: a later coding must have a strictly higher q
+        q = accepted.get(enc, star if enc == "gzip" and star is not None else 0.0)
+        if q > best_q:
+            best, best_q = enc, q
+    if best != "identity" and accepted.get("identity", 0.0) > best_q:
+        return "identity"
+    return best
 
 
 def etag_matches(if_none_match: str | None, etag: str) -> bool:
@@ -94,12 +111,20 @@ def _headers(etag: str, encoding: Encoding, cache_control: str) -> dict[str, str
 
 
 def not_modified(request: Request, etag: str, cache_control: str = IMMUTABLE) -> Response | None:
-    """A 304 if the client already holds the representation it would be sent, else None."""
+    """A 304 if the client already holds the representation it would be sent, else None. A client
+    holding the identity representation is answered 304 whatever it accepts: the server may always
+    select identity (and does, for a body its codings would not shrink)."""
     encoding = negotiate_encoding(request.headers.get("accept-encoding"))
-    tag = variant_etag(etag, encoding)
-    if etag_matches(request.headers.get("if-none-match"), tag):
-        return Response(status_code=304, headers=_headers(tag, encoding, cache_control))
+    if_none_match = request.headers.get("if-none-match")
+    for enc in (encoding, "identity") if encoding != "identity" else (encoding,):
+        tag = variant_etag(etag, enc)
+        if etag_matches(if_none_match, tag):
+            return Response(status_code=304, headers=_headers(tag, enc, cache_control))
     return None
+
+
+# Bodies already compressed: a content coding only makes them larger.
+_NEVER_CODED = frozenset({"image/png"})
 
 
 async def body_response(
@@ -110,9 +135,10 @@ async def body_response(
     media_type: str,
     cache_control: str = IMMUTABLE,
 ) -> Response:
-    """The body in the negotiated content coding, with its strong ETag and caching headers."""
-    encoding = negotiate_encoding(request.headers.get("accept-encoding"))
-    data = await chunks.encoded(body, encoding)
+    """The body in the negotiated content coding (identity if that coding would not make it
+    smaller, and always for PNG), with its strong ETag and caching headers."""
+    wanted = "identity" if media_type in _NEVER_CODED else negotiate_encoding(request.headers.get("accept-encoding"))
+    encoding, data = await chunks.variant(body, wanted)
     metrics.bytes_served.labels(encoding).inc(len(data))
     headers = _headers(variant_etag(body.etag, encoding), encoding, cache_control)
     return Response(data, media_type=media_type, headers=headers)

@@ -30,6 +30,8 @@ __all__ = [
     "Kind",
     "match_chunk_path",
     "parse_chunk_request",
+    "parse_plain_integer",
+    "parse_seed_segment",
 ]
 
 Kind = Literal["mesh", "voxels"]
@@ -117,3 +119,7 @@ def _query(raw: bytes, kind: Kind) -> tuple[MeshOptions, int]:
 
 
 _DEFAULT_OPTIONS = MeshOptions()
+
+# The same rules for the other routes' raw path segments (server/routes/deps.py).
+parse_seed_segment = _seed
+parse_plain_integer = _coordinate

@@ -16,6 +16,12 @@ Exceptions a caller must expect (all map to HTTP responses in :mod:`server.error
     └── WorkerCrashed             a worker died twice while building this job
     worldgen.errors.WorldgenError 422 naming the field (bad seed, coordinate, option)
 
+Maps (``map_png``) have a budget of their own: at most ``max_builds`` different maps are built at
+once (beyond: :class:`Overloaded` at once); each is cut into bands of ~65k pixels, each band a job
+of the pool's low-priority map lane (a few at a time per map), and the bands' scanlines are
+encoded into the PNG by one more map job: the bytes of ``World.render_map``. Identical map
+requests share one build.
+
 Concurrency contract for streaming callers: keep at most ``service.capacity`` misses outstanding
 (``capacity`` = 2 x workers + queue_limit), otherwise later requests get :class:`Overloaded`.
 Cancelling an awaiting coroutine withdraws it from the job; a job nobody waits for any more is
@@ -25,9 +31,11 @@ removed from the queue before a worker starts it.
 from __future__ import annotations
 
 import asyncio
+import collections
 import gzip
 import hashlib
 import threading
+import time
 from typing import TYPE_CHECKING, Any
 
 from server.core.body import Body, Encoding
@@ -43,6 +51,7 @@ if TYPE_CHECKING:
     from worldgen.options import MeshOptions
 
 __all__ = ["BuildTimeout", "ChunkService", "Overloaded", "ServiceUnavailable", "WorkerCrashed"]
+
 
 def _versions() -> tuple[int, int]:
     from worldgen.version import GENERATOR_VERSION
@@ -72,6 +81,9 @@ class ChunkService:
         self._zstd_level = zstd_level
         self._versions = _versions()
         self._local = threading.local()
+        self._maps: dict[str, asyncio.Future[Body]] = {}
+        self._map_seconds = 5.0
+        """Recent map build times (moving average, wall clock): the maps' Retry-After."""
 
     # -- identity -----------------------------------------------------------------------------
     def _etag(self, *key: object) -> str:
@@ -109,10 +121,90 @@ class ChunkService:
         etag = self.column_etag(seed, x, z)
         return await self._get("column", etag, worker.build_column, seed, x, z)
 
-    async def map_png(self, seed: int, x0: int, z0: int, width: int, height: int, scale: int) -> Body:
-        """A PNG preview map."""
+    async def map_png(
+        self, seed: int, x0: int, z0: int, width: int, height: int, scale: int, *, max_builds: int | None = None
+    ) -> Body:
+        """A PNG preview map, byte-identical to ``World(seed).render_map(...)``, built in bands in
+        the pool's map lane. Raises :class:`Overloaded` at once when ``max_builds`` other maps are
+        being built (None: no limit); a request for a map being built joins that build."""
         etag = self.map_etag(seed, x0, z0, width, height, scale)
-        return await self._get("map", etag, worker.build_map, seed, x0, z0, width, height, scale)
+        body = self.cached("map", etag)
+        if body is not None:
+            return body
+        build = self._maps.get(etag)
+        if build is None:
+            if max_builds is not None and len(self._maps) >= max_builds:
+                raise Overloaded(
+                    f"{len(self._maps)} maps are being built (the limit); retry later", self.map_retry_after()
+                )
+            self._metrics.child(self._metrics.cache_misses, "map").inc()
+            build = asyncio.ensure_future(self._build_map(etag, seed, x0, z0, width, height, scale))
+            self._maps[etag] = build
+            build.add_done_callback(lambda done: self._map_done(etag, done))
+        # Shielded: a client that leaves does not cancel a build others may share (it is bounded
+        # by max_builds, and its result is cached).
+        return await asyncio.shield(build)
+
+    def _map_done(self, etag: str, build: asyncio.Future[Body]) -> None:
+        self._maps.pop(etag, None)
+        if not build.cancelled():
+            build.exception()  # retrieved: a build whose every client left is not logged as lost
+
+    def map_in_flight(self, etag: str) -> bool:
+        """True while the map of ``etag`` is being built (a request for it joins that build)."""
+        return etag in self._maps
+
+    def map_builds(self) -> int:
+        """Maps being built now."""
+        return len(self._maps)
+
+    def map_retry_after(self) -> float:
+        """Seconds until a map build is likely done (recent build times), 1..30."""
+        return min(30.0, max(1.0, self._map_seconds))
+
+    async def _build_map(self, etag: str, seed: int, x0: int, z0: int, width: int, height: int, scale: int) -> Body:
+        from worldgen.preview import map_bands
+
+        if self._shared is not None:
+            shared = await self._shared.get(etag)
+            if shared is not None:
+                body = Body(shared, etag)
+                self._cache.put(body)
+                return body
+        t0 = time.monotonic()
+        pool = self._pool
+        window = pool.map_workers + 1  # bands in flight per map: one per map worker, and the next
+        jobs: collections.deque[Job] = collections.deque()
+        parts: list[bytes] = []
+        seconds = 0.0
+        try:
+            for j0, rows in map_bands(width, height):
+                args = (seed, x0, z0, width, height, scale, j0, rows)
+                jobs.append(pool.submit_map((etag, j0), worker.build_map_band, *args))
+                while len(jobs) >= window:
+                    data, timings = await pool.wait(jobs.popleft())
+                    parts.append(data)
+                    seconds += sum(t for _, t in timings)
+            while jobs:
+                data, timings = await pool.wait(jobs.popleft())
+                parts.append(data)
+                seconds += sum(t for _, t in timings)
+        except BaseException:
+            for job in jobs:
+                pool.release(job)
+            raise
+        scanlines = b"".join(parts)
+        del parts
+        data, timings = await pool.wait(pool.submit_map((etag, "png"), worker.encode_map, width, height, scanlines))
+        del scanlines
+        seconds += sum(t for _, t in timings)
+        self._metrics.child(self._metrics.build_seconds, "map").observe(seconds)
+        self._map_seconds = 0.7 * self._map_seconds + 0.3 * (time.monotonic() - t0)
+        body = Body(data, etag)
+        self._cache.put(body)
+        if self._shared is not None:
+            await self._shared.put(etag, data)
+        return body
 
     def refusal(self, etag: str) -> Overloaded | None:
         """The :class:`Overloaded` a miss for ``etag`` would raise now (queue full, no job for it in
@@ -151,16 +243,19 @@ class ChunkService:
             await self._shared.put(etag, data)
         return body
 
-    async def encoded(self, body: Body, encoding: Encoding) -> bytes:
-        """``body`` in a content coding; each variant is computed once (off the loop) and cached."""
+    async def variant(self, body: Body, encoding: Encoding) -> tuple[Encoding, bytes]:
+        """``body`` in a content coding, as (the coding used, bytes): identity if that coding would
+        not make it smaller. Each variant is computed once (off the loop) and cached; one not used
+        is cached as ``b""`` (a coded body is never empty)."""
         if encoding == "identity":
-            return body.data
-        cached = self._cache.get_variant(body.etag, encoding)
-        if cached is not None:
-            return cached
-        data = await asyncio.to_thread(self._compress, body.data, encoding)
-        self._cache.put_variant(body.etag, encoding, data)
-        return data
+            return "identity", body.data
+        data = self._cache.get_variant(body.etag, encoding)
+        if data is None:
+            data = await asyncio.to_thread(self._compress, body.data, encoding)
+            if len(data) >= len(body.data):
+                data = b""
+            self._cache.put_variant(body.etag, encoding, data)
+        return (encoding, data) if data else ("identity", body.data)
 
     def _compress(self, data: bytes, encoding: Encoding) -> bytes:
         if encoding == "gzip":

@@ -19,13 +19,29 @@ is still served by building the chunk, and ``worldgen_shared_cache_degraded_tota
 Metrics (:class:`SharedCacheMetrics`, on the app's registry): ``worldgen_shared_cache_hits_total``,
 ``..._misses_total``, ``..._errors_total{op}``, ``..._skipped_total{op}`` (breaker open), ``..._stores_total``,
 ``..._too_large_total``, ``..._degraded_total``, ``..._breaker_state`` (0 closed, 1 open,
-2 half-open), ``..._breaker_trips_total`` and ``..._seconds{op}``.
+2 half-open), ``..._breaker_trips_total``, ``..._rejected_total{reason}`` and ``..._seconds{op}``.
+
+Integrity: Redis is shared, so a replica never trusts what it reads there. Every value is
+``MAGIC || tag || body`` where ``tag`` is a keyed BLAKE2b-256 MAC over the Redis key (length-prefixed)
+and the body, with a key the replicas share (``WORLDGEN_REDIS_MAC_KEY`` / ``..._FILE``). A value
+whose tag does not verify (``reason="mac"``: written by someone without the key, or under another
+key) or that has no tag (``reason="untagged"``: a stray or foreign write) is a miss: counted in
+``worldgen_shared_cache_rejected_total{reason}`` (and in ``..._misses_total``), logged as one
+WARNING with the key at most every ``warn_interval`` seconds (a poisoned Redis cannot flood the
+log), and the chunk is built and its right value stored over the bad one. Tagged values live under
+their own prefix (``worldgen:mac1:``), so replicas of an older version (untagged bodies under
+``worldgen:``) and newer ones never read each other's values during a rolling update. Without a
+MAC key (``mac_key=None``, only for embedding and tests: the settings refuse a Redis URL without
+one) the tag is an unkeyed BLAKE2b checksum bound to the key: it catches corruption and stray
+writes, not forgery, and a WARNING says so at start.
 """
 
 from __future__ import annotations
 
 import asyncio
 import enum
+import hashlib
+import hmac
 import logging
 import time
 from collections.abc import Awaitable, Callable
@@ -33,11 +49,18 @@ from typing import Any, TypeVar
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
-__all__ = ["BreakerState", "CircuitBreaker", "SharedCache", "SharedCacheMetrics"]
+__all__ = ["BreakerState", "CircuitBreaker", "SharedCache", "SharedCacheMetrics", "derive_mac_key", "tagged"]
 
 log = logging.getLogger("server.shared_cache")
 
 T = TypeVar("T")
+
+# A tagged value: MAGIC, then the 32-byte tag, then the body (docs/deploy.md, "Integrity").
+MAGIC = b"wgm1"
+TAG_BYTES = 32
+_HEADER = len(MAGIC) + TAG_BYTES
+_PERSON = b"worldgen-cache"  # BLAKE2b personalisation: these tags are for nothing else
+REJECT_REASONS = ("untagged", "mac")
 
 _BUCKETS = (0.0002, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25)
 
@@ -125,13 +148,43 @@ class SharedCacheMetrics:
             f"{p}_breaker_state", "Circuit breaker: 0 closed, 1 open, 2 half-open", registry=r
         )
         self.breaker_trips = Counter(f"{p}_breaker_trips", "Times the circuit breaker opened", registry=r)
+        self.rejected = Counter(
+            f"{p}_rejected",
+            "Values read from Redis and refused (no tag, or a tag that does not verify): served as misses",
+            ["reason"],
+            registry=r,
+        )
+        for reason in REJECT_REASONS:
+            self.rejected.labels(reason)  # exported at 0 from the start
         self.seconds = Histogram(
             f"{p}_seconds", "Shared cache call latency (successful calls)", ["op"], buckets=_BUCKETS, registry=r
         )
 
 
+def derive_mac_key(secret: bytes | str) -> bytes:
+    """The 32-byte BLAKE2b key made from the shared secret (any length; text is UTF-8 encoded)."""
+    raw = secret.encode() if isinstance(secret, str) else bytes(secret)
+    return hashlib.blake2b(raw, digest_size=32, person=b"worldgen-mackey").digest()
+
+
+def _tag(mac_key: bytes, key: str, body: bytes | memoryview) -> bytes:
+    name = key.encode()
+    h = hashlib.blake2b(key=mac_key, digest_size=TAG_BYTES, person=_PERSON)
+    h.update(len(name).to_bytes(4, "big"))
+    h.update(name)
+    h.update(body)
+    return h.digest()
+
+
+def tagged(mac_key: bytes, key: str, body: bytes) -> bytes:
+    """The value stored in Redis for ``body`` under the Redis key ``key`` (``mac_key`` from
+    :func:`derive_mac_key`, or ``b""`` for the unkeyed checksum)."""
+    return MAGIC + _tag(mac_key, key, body) + body
+
+
 class SharedCache:
-    """Bodies by ETag in Redis (redis-py asyncio client), bounded in time, behind a circuit breaker."""
+    """Bodies by ETag in Redis (redis-py asyncio client), bounded in time, behind a circuit breaker,
+    each value tagged with a keyed MAC over its key and body and verified on every read."""
 
     def __init__(
         self,
@@ -142,11 +195,29 @@ class SharedCache:
         timeout: float = 0.1,
         failure_threshold: int = 5,
         cooldown: float = 10.0,
-        prefix: str = "worldgen:",
+        prefix: str = "worldgen:mac1:",
         metrics: SharedCacheMetrics | None = None,
         client: Any = None,
+        mac_key: bytes | str | None = None,
+        warn_interval: float = 60.0,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.url = url
+        if mac_key is None:
+            self._mac_key = b""
+            log.warning(
+                "shared cache: no MAC key: values in Redis are checked with an unkeyed checksum bound to "
+                "their key, which catches corruption and stray writes but not forgery "
+                "(set WORLDGEN_REDIS_MAC_KEY or WORLDGEN_REDIS_MAC_KEY_FILE)"
+            )
+        else:
+            if not mac_key:
+                raise ValueError("mac_key must not be empty")
+            self._mac_key = derive_mac_key(mac_key)
+        self.warn_interval = warn_interval
+        self._clock = clock
+        self._warned_at = -float("inf")
+        self._unwarned = 0  # rejections since the last warning
         self.ttl = ttl
         self.max_body_bytes = max_body_bytes
         self.timeout = timeout
@@ -210,15 +281,41 @@ class SharedCache:
 
     async def get(self, etag: str) -> bytes | None:
         """The body stored under ``etag``, or None (absent, Redis failed, or breaker open)."""
-        ok, value = await self._call("get", lambda: self._client.get(self.key(etag)))
+        key = self.key(etag)
+        ok, value = await self._call("get", lambda: self._client.get(key))
         if not ok:
             self.metrics.degraded.inc()
             return None
         if value is None:
             self.metrics.misses.inc()
             return None
+        view = memoryview(value)
+        if len(view) < _HEADER or view[: len(MAGIC)] != MAGIC:
+            self._reject(key, "untagged")
+            return None
+        if not hmac.compare_digest(view[len(MAGIC) : _HEADER], _tag(self._mac_key, key, view[_HEADER:])):
+            self._reject(key, "mac")
+            return None
         self.metrics.hits.inc()
-        return bytes(value)
+        return bytes(view[_HEADER:])
+
+    def _reject(self, key: str, reason: str) -> None:
+        """A value that failed verification: a miss, counted, and a warning at most every warn_interval."""
+        self.metrics.rejected.labels(reason).inc()
+        self.metrics.misses.inc()
+        now = self._clock()
+        if now - self._warned_at < self.warn_interval:
+            self._unwarned += 1
+            return
+        more = f"; {self._unwarned} more rejected since the last warning" if self._unwarned else ""
+        self._warned_at, self._unwarned = now, 0
+        log.warning(
+            "shared cache: rejected the value under %r (%s: %s)%s; treated as a miss, the body is rebuilt",
+            key,
+            reason,
+            "no tag" if reason == "untagged" else "its MAC does not verify",
+            more,
+        )
 
     async def put(self, etag: str, data: bytes) -> bool:
         """Store ``data`` under ``etag`` with the TTL; False if too large, already being stored, or failed."""
@@ -228,8 +325,10 @@ class SharedCache:
         if etag in self._storing:
             return False
         self._storing.add(etag)
+        key = self.key(etag)
+        value = tagged(self._mac_key, key, data)
         try:
-            ok, _ = await self._call("set", lambda: self._client.set(self.key(etag), data, ex=self.ttl))
+            ok, _ = await self._call("set", lambda: self._client.set(key, value, ex=self.ttl))
         finally:
             self._storing.discard(etag)
         if ok:

@@ -7,6 +7,16 @@ per-job timeouts and restarts.
       ├─ same key already queued or running -> wait on that job (single-flight)
       ├─ no free slot and queue full        -> Overloaded at once (503 + Retry-After)
       └─ new job -> pending queue (FIFO) -> a ready worker with a free slot
+    submit_map(key, fn, *args)  (a band of a map: the low-priority lane)
+      └─ new job -> map queue (FIFO) -> an idle worker, only while no chunk job waits and fewer
+                    than ``map_workers`` map jobs run
+
+Two lanes share the workers. Chunk jobs never wait behind map jobs: a map job is handed out only
+to a worker that holds no job, only when no chunk job waits, and to at most ``map_workers``
+workers at once (default: all but one, at least one), and a worker running a map job gets no chunk
+job until it is done; so with two workers or more one is always free for chunks, and a chunk waits
+at most one map job (a band, ~0.2 s) otherwise. Map jobs do not count against the chunk capacity;
+the map queue has its own bound (``map_queue_limit``).
 
 Each worker is a process (``spawn``) on two pipes (protocol in :mod:`server.pool.worker`). The event
 loop writes jobs to one and reads results from the other when it is readable (``add_reader``):
@@ -83,6 +93,8 @@ class Job:
     attempts: int = 0
     started_at: float = 0.0
     timer: asyncio.TimerHandle | None = field(default=None, repr=False)
+    lane: str = "chunk"
+    """``chunk`` or ``map`` (the low-priority lane)."""
 
 
 @dataclass(eq=False)
@@ -101,6 +113,8 @@ class _Worker:
     end: int = 0
     outbuf: bytearray = field(default_factory=bytearray)
     writing: bool = False
+    map_jobs: int = 0
+    """Map-lane jobs among ``jobs``."""
 
     def __post_init__(self) -> None:
         self.inview = memoryview(self.inbuf)
@@ -130,6 +144,8 @@ class WorkerPool:
         backlog_jobs: int = 8,
         nice: int = 0,
         target: Callable[..., None] = worker.serve,
+        map_workers: int | None = None,
+        map_queue_limit: int = 64,
     ) -> None:
         if workers < 1:
             raise ValueError("workers must be >= 1")
@@ -139,6 +155,9 @@ class WorkerPool:
         self._deep_per_worker = max(self.per_worker, backlog_jobs)
         self._deep_after = _DEEP_AFTER * workers
         self.queue_limit = queue_limit
+        self.map_workers = max(1, workers - 1) if map_workers is None else max(1, min(workers, map_workers))
+        """Workers that may run map jobs at once."""
+        self.map_queue_limit = map_queue_limit
         self.job_timeout = job_timeout
         self.restarts = 0
         self.submitted = 0
@@ -155,6 +174,7 @@ class WorkerPool:
         self._target = target
         self._jobs: dict[Hashable, Job] = {}
         self._pending: collections.OrderedDict[Hashable, Job] = collections.OrderedDict()
+        self._map_pending: collections.OrderedDict[Hashable, Job] = collections.OrderedDict()
         self._workers: list[_Worker] = []
         self._ids = itertools.count()
         self._avg_seconds = 0.05
@@ -213,6 +233,7 @@ class WorkerPool:
                 job.future.cancel()
         self._jobs.clear()
         self._pending.clear()
+        self._map_pending.clear()
         workers, self._workers = self._workers, []
         for w in workers:
             self._detach(w)
@@ -254,11 +275,19 @@ class WorkerPool:
         return self._loop
 
     def queue_depth(self) -> int:
-        return len(self._pending)
+        """Jobs waiting for a worker (both lanes)."""
+        return len(self._pending) + len(self._map_pending)
+
+    def map_queue_depth(self) -> int:
+        return len(self._map_pending)
 
     def running(self) -> int:
-        """Jobs handed to workers (running, or next in line in a worker)."""
+        """Jobs handed to workers (running, or next in line in a worker; both lanes)."""
         return sum(len(w.jobs) for w in self._workers)
+
+    def map_running(self) -> int:
+        """Map-lane jobs handed to workers."""
+        return sum(w.map_jobs for w in self._workers)
 
     def retry_after(self) -> float:
         """Seconds until the queue has room again, estimated from recent job durations."""
@@ -270,8 +299,9 @@ class WorkerPool:
         return key in self._jobs
 
     def full(self) -> bool:
-        """True when a new job would be refused (every slot and the whole queue taken)."""
-        return self.running() + len(self._pending) >= self.capacity
+        """True when a new chunk job would be refused (every slot and the whole queue taken; map
+        jobs do not count)."""
+        return self.running() - self.map_running() + len(self._pending) >= self.capacity
 
     def overloaded(self) -> Overloaded:
         """The error :meth:`run` raises when the queue is full."""
@@ -286,22 +316,32 @@ class WorkerPool:
         """The job for ``key``: joined if one is in flight, else queued now (synchronously: a caller
         that cannot await yet is counted at once). Raises :class:`Overloaded` when the queue is
         full. Pass the job to :meth:`wait` (every submit needs its wait: it holds a waiter)."""
+        return self._submit("chunk", key, fn, args)
+
+    def submit_map(self, key: Hashable, fn: Callable[..., Any], *args: Any) -> Job:
+        """As :meth:`submit`, in the low-priority map lane (see the module docstring): raises
+        :class:`Overloaded` when ``map_queue_limit`` map jobs wait."""
+        return self._submit("map", key, fn, args)
+
+    def _submit(self, lane: str, key: Hashable, fn: Callable[..., Any], args: tuple[Any, ...]) -> Job:
         if self._closed or not self._started:
             raise WorkerCrashed("the worker pool is not running", 1.0)
         job = self._jobs.get(key)
         if job is None:
             # Bounded by total capacity, so the queue stays bounded while workers warm up or are
             # being replaced too (then fewer slots are running and more jobs wait).
-            if self.full():
+            if lane == "chunk" and self.full():
                 raise self.overloaded()
+            if lane == "map" and len(self._map_pending) >= self.map_queue_limit:
+                raise Overloaded(f"the map queue is full ({self.map_queue_limit} jobs waiting); retry later", 1.0)
             loop = self._loop  # the one start() ran on (asyncio.get_running_loop() costs a getpid())
             assert loop is not None
-            job = Job(key, fn, args, loop.create_future())
+            job = Job(key, fn, args, loop.create_future(), lane=lane)
             job.future.add_done_callback(_retrieve)
             job.timer = loop.call_later(self.job_timeout, self._on_timeout, job)
             self.submitted += 1
             self._jobs[key] = job
-            self._pending[key] = job
+            self._queue_of(job)[key] = job
             self._pump()
         job.waiters += 1
         return job
@@ -319,23 +359,36 @@ class WorkerPool:
         a job no one waits for any more leaves the queue before a worker gets it."""
         job.waiters -= 1
         if job.waiters == 0 and not job.started and not job.future.done():
-            self._pending.pop(job.key, None)
+            self._queue_of(job).pop(job.key, None)
             self._jobs.pop(job.key, None)
             if job.timer is not None:
                 job.timer.cancel()
             job.future.cancel()
 
+    def _queue_of(self, job: Job) -> collections.OrderedDict[Hashable, Job]:
+        return self._map_pending if job.lane == "map" else self._pending
+
     def _pump(self) -> None:
         while self._pending:
             # With a backlog, a worker is given more jobs at once (see the module docstring): the
-            # backlog waits either way, so handing it out earlier delays nothing.
+            # backlog waits either way, so handing it out earlier delays nothing. A worker running
+            # a map job gets none (the chunk would wait behind it): another worker, or this one
+            # once its map job is done, takes the chunk first.
             limit = self.per_worker if len(self._pending) <= self._deep_after else self._deep_per_worker
-            free = [w for w in self._workers if w.ready and not w.dead and len(w.jobs) < limit]
+            free = [w for w in self._workers if w.ready and not w.dead and not w.map_jobs and len(w.jobs) < limit]
             if not free:
                 return
             w = min(free, key=lambda x: len(x.jobs))
             _, job = self._pending.popitem(last=False)
             self._send(w, job)
+        # The map lane: only with no chunk job waiting, one job to a worker holding none, at most
+        # map_workers at once.
+        while self._map_pending and self.map_running() < self.map_workers:
+            idle = next((w for w in self._workers if w.ready and not w.dead and not w.jobs), None)
+            if idle is None:
+                return
+            _, job = self._map_pending.popitem(last=False)
+            self._send(idle, job)
 
     def _send(self, w: _Worker, job: Job) -> None:
         assert self._loop is not None
@@ -345,6 +398,8 @@ class WorkerPool:
         job.started = True
         job.started_at = time.monotonic()
         w.jobs[job_id] = job
+        if job.lane == "map":
+            w.map_jobs += 1
 
     def _write(self, w: _Worker, frame: bytes) -> None:
         """Queue a frame (Connection's framing: 4-byte big-endian length) and write what fits."""
@@ -458,7 +513,10 @@ class WorkerPool:
         job = w.jobs.pop(job_id, None)
         if job is None:
             return
-        self._avg_seconds = 0.9 * self._avg_seconds + 0.1 * (time.monotonic() - job.started_at)
+        if job.lane == "map":
+            w.map_jobs -= 1
+        else:  # the chunk lane's Retry-After estimate
+            self._avg_seconds = 0.9 * self._avg_seconds + 0.1 * (time.monotonic() - job.started_at)
         if ok:
             self._finish(job, result=payload)
         elif isinstance(payload, worker.RemoteError):
@@ -470,9 +528,11 @@ class WorkerPool:
         if job.future.done():
             return
         log.warning("job %r timed out after %.1f s", job.key, self.job_timeout)
-        if self._pending.get(job.key) is job:
-            del self._pending[job.key]
-        self._finish(job, exc=BuildTimeout(f"the chunk build took longer than {self.job_timeout:g} s", 1.0))
+        queue = self._queue_of(job)
+        if queue.get(job.key) is job:
+            del queue[job.key]
+        what = "map band" if job.lane == "map" else "chunk build"
+        self._finish(job, exc=BuildTimeout(f"the {what} took longer than {self.job_timeout:g} s", 1.0))
         for w in self._workers:
             # Only the job a worker is running (its first) can be stuck; one that timed out while
             # waiting in a worker's second slot just finishes late and its result is dropped.
@@ -521,6 +581,7 @@ class WorkerPool:
         log.error("pool worker %s exited (code %s); replacing it in %.1f s", w.process.pid, w.process.exitcode, delay)
         jobs = list(w.jobs.values())
         w.jobs.clear()
+        w.map_jobs = 0
         requeue: list[Job] = []
         for i, job in enumerate(jobs):
             if job.future.done():  # timed out: already answered
@@ -533,8 +594,9 @@ class WorkerPool:
             job.started = False
             requeue.append(job)
         for job in reversed(requeue):  # ahead of the queue, in their order
-            self._pending[job.key] = job
-            self._pending.move_to_end(job.key, last=False)
+            queue = self._queue_of(job)
+            queue[job.key] = job
+            queue.move_to_end(job.key, last=False)
         self._workers = [x for x in self._workers if x is not w]
         if delay:
             assert self._loop is not None

@@ -38,8 +38,10 @@ __all__ = [
     "Result",
     "build_column",
     "build_map",
+    "build_map_band",
     "build_mesh",
     "build_voxels",
+    "encode_map",
     "serve",
 ]
 
@@ -133,6 +135,7 @@ def _warm_jobs() -> None:
         build_mesh(0, (0, 0, 0), MeshOptions(layout=layout))
     for padding in PADDINGS:
         build_voxels(0, (0, 0, 0), padding)
+    encode_map(2, 2, build_map_band(0, 0, 0, 2, 2, 1, 1, 1)[0] * 2)
 
 
 @functools.lru_cache(maxsize=32)
@@ -188,6 +191,26 @@ def build_map(seed: int, x0: int, z0: int, width: int, height: int, scale: int) 
     t0 = time.perf_counter()
     data = _world(seed).render_map(x0, z0, width, height, scale=scale)
     return bytes(data), (("map", time.perf_counter() - t0),)
+
+
+@_guarded
+def build_map_band(
+    seed: int, x0: int, z0: int, width: int, height: int, scale: int, j0: int, rows: int
+) -> Result:
+    """The PNG scanlines of rows ``j0 .. j0+rows-1`` of a map (one job of a map built in bands)."""
+    t0 = time.perf_counter()
+    data = _world(seed).render_map_band(x0, z0, width, height, scale, j0, rows)
+    return data, (("map", time.perf_counter() - t0),)
+
+
+@_guarded
+def encode_map(width: int, height: int, scanlines: bytes) -> Result:
+    """The PNG of a map from its bands' scanlines (byte-identical to ``World.render_map``)."""
+    from worldgen import preview
+
+    t0 = time.perf_counter()
+    data = preview.encode_map(width, height, scanlines)
+    return data, (("map", time.perf_counter() - t0),)
 
 
 def is_warm() -> bool:

@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
+import re
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Query, Request
+from fastapi import APIRouter, Depends, Path, Request
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from starlette.responses import JSONResponse, Response
 
 from server.chunks.reply import body_response, etag_matches, not_modified
 from server.errors import ErrorBody
-from server.routes.deps import Chunks, Seed, SettingsDep
+from server.routes.deps import Chunks, Seed, SettingsDep, plain_path_integers
+from server.settings import Settings
+from server.streaming.window import ClientLimiter
 from worldgen.blocks import BLOCKS
 from worldgen.coords import (
     CHUNK_SIZE,
@@ -31,12 +35,16 @@ from worldgen.seeds import MAX_SEED_TEXT
 from worldgen.version import GENERATOR_VERSION
 from worldgen.wire import FORMAT_VERSION
 
-__all__ = ["blocks_json", "router"]
+__all__ = ["blocks_json", "describe_map_limits", "map_parameters", "map_region_limits", "router"]
 
 router = APIRouter()
 
-_X = Annotated[int, Path(ge=-VOXEL_XZ_LIMIT, le=VOXEL_XZ_LIMIT - 1, description="World voxel x")]
-_Z = Annotated[int, Path(ge=-VOXEL_XZ_LIMIT, le=VOXEL_XZ_LIMIT - 1, description="World voxel z")]
+_X = Annotated[
+    int, Path(ge=-VOXEL_XZ_LIMIT, le=VOXEL_XZ_LIMIT - 1, description="World voxel x: a plain decimal integer")
+]
+_Z = Annotated[
+    int, Path(ge=-VOXEL_XZ_LIMIT, le=VOXEL_XZ_LIMIT - 1, description="World voxel z: a plain decimal integer")
+]
 _ERRORS: dict[int | str, dict[str, Any]] = {
     422: {"model": ErrorBody, "description": "Invalid parameter (`field` names it)"},
     503: {"model": ErrorBody, "description": "Overloaded or timed out; see Retry-After"},
@@ -121,11 +129,15 @@ async def get_info(request: Request, settings: SettingsDep) -> dict[str, Any]:
     }
 
 
+_COLUMN_PATH = "/v1/worlds/{seed}/columns/{x}/{z}"
+
+
 @router.get(
-    "/v1/worlds/{seed}/columns/{x}/{z}",
+    _COLUMN_PATH,
     tags=["worlds"],
     summary="One column: biome, surface height, climate",
     responses={200: {"content": {"application/json": {}}}, **_ERRORS},
+    dependencies=[Depends(plain_path_integers(_COLUMN_PATH, "x", "z"))],
 )
 async def get_column(request: Request, chunks: Chunks, seed: Seed, x: _X, z: _Z) -> Response:
     x, z = check_column(x, z)
@@ -136,39 +148,139 @@ async def get_column(request: Request, chunks: Chunks, seed: Seed, x: _X, z: _Z)
     return await body_response(request, chunks, request.app.state.metrics, body, "application/json")
 
 
+# -- map.png ------------------------------------------------------------------------------------
+# The query is parsed here, not by FastAPI: one spelling per value (plain decimal integers, each
+# parameter at most once), and bounds that are the same for every parameter whatever the others
+# are, so that the schema (map_parameters) says exactly what is accepted: x0 and z0 stop where the
+# largest map still fits in the world.
+
+_MAP_INTEGER = re.compile(r"0|-?[1-9][0-9]{0,19}")  # longer: not an integer of any range here
+_MAP_DEFAULTS = {"x0": 0, "z0": 0, "width": 128, "height": 128, "scale": 1}
+_MAP_DESCRIPTIONS = {
+    "x0": "West edge: the world voxel x of the first pixel column",
+    "z0": "North edge: the world voxel z of the first pixel row",
+    "width": "Pixels across (<= max_map_size)",
+    "height": "Pixels down (<= max_map_size)",
+    "scale": "Voxels per pixel (<= max_map_scale)",
+}
+
+
+def map_region_limits(max_size: int, max_scale: int) -> dict[str, tuple[int, int]]:
+    """The accepted range of each map query parameter (a plain decimal integer)."""
+    edge = VOXEL_XZ_LIMIT - 1 - (max_size - 1) * max_scale  # the largest map's west/north edge
+    return {
+        "x0": (-VOXEL_XZ_LIMIT, edge),
+        "z0": (-VOXEL_XZ_LIMIT, edge),
+        "width": (1, max_size),
+        "height": (1, max_size),
+        "scale": (1, max_scale),
+    }
+
+
+def map_parameters(max_size: int, max_scale: int) -> list[dict[str, Any]]:
+    """The OpenAPI query parameters of map.png for these limits."""
+    return [
+        {
+            "name": name,
+            "in": "query",
+            "required": False,
+            "description": f"{_MAP_DESCRIPTIONS[name]}; a plain decimal integer",
+            "schema": {"type": "integer", "minimum": lo, "maximum": hi, "default": _MAP_DEFAULTS[name]},
+        }
+        for name, (lo, hi) in map_region_limits(max_size, max_scale).items()
+    ]
+
+
+def describe_map_limits(schema: dict[str, Any], settings: Settings) -> None:
+    """State ``settings``' map limits in an app's OpenAPI document (``app.openapi()``, changed in
+    place): the route itself states the default settings' (routers are shared by every app)."""
+    operation = schema.get("paths", {}).get(_MAP_PATH, {}).get("get")
+    if operation is None:
+        return
+    ours = {p["name"]: p for p in map_parameters(settings.max_map_size, settings.max_map_scale)}
+    operation["parameters"] = [
+        ours.get(p["name"], p) if p.get("in") == "query" else p for p in operation.get("parameters", [])
+    ]
+
+
+def _map_query(request: Request, settings: Settings) -> dict[str, int]:
+    values: dict[str, int] = {}
+    params = request.query_params
+    for name, (lo, hi) in map_region_limits(settings.max_map_size, settings.max_map_scale).items():
+        given = params.getlist(name)
+        if not given:
+            values[name] = _MAP_DEFAULTS[name]
+            continue
+        if len(given) > 1:
+            raise OptionError(name, "given more than once")
+        text = given[0]
+        if not _MAP_INTEGER.fullmatch(text):
+            raise OptionError(name, f"must be a plain decimal integer, got {text[:40]!r}")
+        value = int(text)
+        if not lo <= value <= hi:
+            raise OptionError(name, f"{value} is outside {lo}..{hi}")
+        values[name] = value
+    return values
+
+
+def _map_clients(request: Request, limit: int) -> ClientLimiter:
+    state = request.app.state
+    limiter: ClientLimiter | None = getattr(state, "map_clients", None)
+    if limiter is None:
+        limiter = state.map_clients = ClientLimiter(limit)
+    return limiter
+
+
+_MAP_SETTINGS = Settings.model_fields
+
+
+_MAP_PATH = "/v1/worlds/{seed}/map.png"
+
+
 @router.get(
-    "/v1/worlds/{seed}/map.png",
+    _MAP_PATH,
     tags=["worlds"],
     summary="A preview map (PNG) of the area starting at voxel column (x0, z0)",
     response_class=Response,
     responses={
         200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}},
         304: {"description": "Not modified"},
-        **_ERRORS,
+        422: _ERRORS[422],
+        429: {"model": ErrorBody, "description": "Too many map builds from this address at once; see Retry-After"},
+        503: _ERRORS[503],
+    },
+    # The limits of the default settings (GET /v1/info reports those in force).
+    openapi_extra={
+        "parameters": map_parameters(
+            int(_MAP_SETTINGS["max_map_size"].default), int(_MAP_SETTINGS["max_map_scale"].default)
+        )
     },
 )
-async def get_map(
-    request: Request,
-    chunks: Chunks,
-    settings: SettingsDep,
-    seed: Seed,
-    x0: Annotated[int, Query(ge=-VOXEL_XZ_LIMIT, le=VOXEL_XZ_LIMIT - 1, description="West edge")] = 0,
-    z0: Annotated[int, Query(ge=-VOXEL_XZ_LIMIT, le=VOXEL_XZ_LIMIT - 1, description="North edge")] = 0,
-    width: Annotated[int, Query(ge=1, description="Pixels (<= max_map_size)")] = 128,
-    height: Annotated[int, Query(ge=1, description="Pixels (<= max_map_size)")] = 128,
-    scale: Annotated[int, Query(ge=1, description="Voxels per pixel (<= max_map_scale)")] = 1,
-) -> Response:
-    if width > settings.max_map_size:
-        raise OptionError("width", f"{width} is above the limit {settings.max_map_size}")
-    if height > settings.max_map_size:
-        raise OptionError("height", f"{height} is above the limit {settings.max_map_size}")
-    if scale > settings.max_map_scale:
-        raise OptionError("scale", f"{scale} is above the limit {settings.max_map_scale}")
+async def get_map(request: Request, chunks: Chunks, settings: SettingsDep, seed: Seed) -> Response:
+    q = _map_query(request, settings)
+    x0, z0, width, height, scale = q["x0"], q["z0"], q["width"], q["height"], q["scale"]
     check_map_region(x0, z0, width, height, scale)  # the library's own rule, before any pool job
-    cached = not_modified(request, chunks.map_etag(seed, x0, z0, width, height, scale))
+    etag = chunks.map_etag(seed, x0, z0, width, height, scale)
+    cached = not_modified(request, etag)
     if cached is not None:
         return cached
-    body = await chunks.map_png(seed, x0, z0, width, height, scale)
+    body = chunks.cached("map", etag)
+    if body is None and chunks.map_in_flight(etag):  # joins the build in flight: costs nothing more
+        body = await chunks.map_png(seed, x0, z0, width, height, scale)
+    if body is None:
+        # A miss: the budget of expensive requests (per client here, builds at once in the service).
+        client = request.client.host if request.client else "unknown"
+        clients = _map_clients(request, settings.maps_per_client)
+        if not clients.try_acquire(client):
+            return JSONResponse(
+                {"detail": f"too many map builds from {client} at once (limit {clients.limit})", "field": None},
+                status_code=429,
+                headers={"Retry-After": str(math.ceil(chunks.map_retry_after()))},
+            )
+        try:
+            body = await chunks.map_png(seed, x0, z0, width, height, scale, max_builds=settings.max_map_builds)
+        finally:
+            clients.release(client)
     return await body_response(request, chunks, request.app.state.metrics, body, "image/png")
 
 

@@ -10,17 +10,19 @@ cancels the builds still pending. The protocol is specified in docs/streaming.md
 from __future__ import annotations
 
 import json
+import re
 from enum import IntEnum
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request
 from fastapi.exceptions import RequestValidationError
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic_core import PydanticCustomError
 from starlette.requests import ClientDisconnect
 from starlette.responses import JSONResponse, Response
 
 from server.errors import ErrorBody
-from server.routes.deps import Chunks, Seed, SettingsDep
+from server.routes.deps import Chunks, PlainInt, Seed, SettingsDep
 from server.streaming.ordering import Region, order_coords, plan
 from server.streaming.window import (
     FrameStreamResponse,
@@ -42,6 +44,20 @@ STREAM_MEDIA_TYPE = "application/vnd.voxel-worldgen.frames.v1"
 
 router = APIRouter(prefix="/v1/worlds/{seed}", tags=["streaming"])
 
+# What ``dir`` may be, exactly (so that the schema says it): three decimals of at most 6 + 6
+# digits, at least one of them not zero (with at most 6 decimals, a non-zero component is far above
+# the 1e-9 under which the vector counts as zero).
+_COMPONENT = r"-?[0-9]{1,6}(\.[0-9]{1,6})?"
+DIR_PATTERN = rf"^(?=.*[1-9]){_COMPONENT},{_COMPONENT},{_COMPONENT}$"
+_DIR = re.compile(DIR_PATTERN)  # Python's re: pydantic's own regex engine has no look-ahead
+
+
+def _check_dir(value: str | None) -> str | None:
+    if value is not None and _DIR.fullmatch(value) is None:
+        raise PydanticCustomError(
+            "dir", "must be three decimals dx,dy,dz, not all zero, got {value!r}", {"value": value[:24]}
+        )
+    return value
 
 
 class AoMode(IntEnum):
@@ -49,6 +65,7 @@ class AoMode(IntEnum):
 
     CLASSIC = 4
     THREE = 3
+
 
 Triple = tuple[int, int, int]
 
@@ -98,6 +115,11 @@ def _respond(
     if not state.streams.try_acquire(client):
         state.rejected.labels("http").inc()
         return _too_many(client, state.streams.limit)
+    if request.method == "HEAD":  # the GET's headers (no Content-Length: a stream has none), nothing built
+        state.streams.release(client)
+        head = Response(status_code=200, media_type=STREAM_MEDIA_TYPE, headers=_stream_headers(coords))
+        del head.headers["content-length"]
+        return head
     state.open.labels("http").inc()
 
     def on_close() -> None:
@@ -117,8 +139,12 @@ def _respond(
         on_close=on_close,
         media_type=STREAM_MEDIA_TYPE,
         send_timeout=request.app.state.settings.stream_send_timeout,
-        headers={"X-Chunk-Count": str(len(coords)), "Cache-Control": "no-store"},
+        headers=_stream_headers(coords),
     )
+
+
+def _stream_headers(coords: list[ChunkCoord]) -> dict[str, str]:
+    return {"X-Chunk-Count": str(len(coords)), "Cache-Control": "no-store"}
 
 
 @router.get(
@@ -132,15 +158,22 @@ async def get_stream(
     chunks: Chunks,
     settings: SettingsDep,
     seed: Seed,
-    cx: Annotated[int, Query(ge=CHUNK_X_RANGE[0], le=CHUNK_X_RANGE[1], description="Centre chunk x")],
-    cy: Annotated[int, Query(ge=CHUNK_Y_RANGE[0], le=CHUNK_Y_RANGE[1], description="Centre chunk y")],
-    cz: Annotated[int, Query(ge=CHUNK_Z_RANGE[0], le=CHUNK_Z_RANGE[1], description="Centre chunk z")],
-    radius: Annotated[int, Query(ge=0, description="Horizontal radius in chunks (<= max_radius)")],
+    cx: Annotated[int, Query(ge=CHUNK_X_RANGE[0], le=CHUNK_X_RANGE[1], description="Centre chunk x"), PlainInt],
+    cy: Annotated[int, Query(ge=CHUNK_Y_RANGE[0], le=CHUNK_Y_RANGE[1], description="Centre chunk y"), PlainInt],
+    cz: Annotated[int, Query(ge=CHUNK_Z_RANGE[0], le=CHUNK_Z_RANGE[1], description="Centre chunk z"), PlainInt],
+    radius: Annotated[int, Query(ge=0, description="Horizontal radius in chunks (<= max_radius)"), PlainInt],
     vradius: Annotated[
-        int | None, Query(ge=0, description="Vertical radius (default min(radius, stream_default_vradius))")
+        int | None,
+        Query(ge=0, description="Vertical radius (default min(radius, stream_default_vradius))"),
+        PlainInt,
     ] = None,
     dir: Annotated[
-        str | None, Query(max_length=100, description="View direction `dx,dy,dz` (biases the order)")
+        str | None,
+        Query(
+            json_schema_extra={"pattern": DIR_PATTERN},
+            description="View direction `dx,dy,dz` (biases the order): three decimals, not all zero",
+        ),
+        AfterValidator(_check_dir),
     ] = None,
     layout: Annotated[Layout, Query(description="Vertex layout")] = "compact",
     ao: Annotated[AoMode, Query(description="Ambient occlusion levels (4 or 3)")] = AoMode.CLASSIC,

@@ -15,6 +15,7 @@ from pathlib import Path
 from fastapi import APIRouter, FastAPI, Request
 from starlette.responses import RedirectResponse
 from starlette.staticfiles import StaticFiles
+from starlette.types import Receive, Scope, Send
 
 __all__ = ["VIEWER_DIR", "include_viewer", "router"]
 
@@ -29,7 +30,24 @@ async def viewer_redirect(request: Request) -> RedirectResponse:
     return RedirectResponse("/viewer/" + ("?" + query if query else ""), status_code=307)
 
 
-def include_viewer(app: FastAPI) -> None:
-    """Add the ``/viewer`` redirect and mount the static files at ``/viewer/``."""
-    app.include_router(router)
-    app.mount("/viewer", StaticFiles(directory=VIEWER_DIR, html=True, check_dir=True), name="viewer")
+class _ViewerFiles(StaticFiles):
+    """StaticFiles that ignores a ``Range`` of a unit other than bytes (RFC 9110 14.2: an origin server
+    MUST ignore a range unit it does not understand) instead of answering 400."""
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        headers = scope.get("headers", [])
+        if any(name == b"range" and not _is_bytes_range(value) for name, value in headers):
+            scope = {**scope, "headers": [(n, v) for n, v in headers if n != b"range"]}
+        await super().__call__(scope, receive, send)
+
+
+def _is_bytes_range(value: bytes) -> bool:
+    unit, sep, _ = value.partition(b"=")
+    return bool(sep) and unit.strip().lower() == b"bytes"
+
+
+def include_viewer(app: FastAPI, redirect: APIRouter = router) -> None:
+    """Add the ``/viewer`` redirect (``redirect``: this module's router, or it with more routes) and
+    mount the static files at ``/viewer/``."""
+    app.include_router(redirect)
+    app.mount("/viewer", _ViewerFiles(directory=VIEWER_DIR, html=True, check_dir=True), name="viewer")

@@ -61,6 +61,7 @@ class Close(IntEnum):
     POLICY = 1008  # valid JSON with a bad type or field, or a protocol violation (over-ack)
     TOO_BIG = 1009  # a message longer than ws_max_message_bytes
     INTERNAL = 1011
+    RESTART = 1012  # the server is shutting down (a restart, a deploy): reconnect
     TRY_AGAIN = 1013  # too many WebSockets from this client address
 
 
@@ -78,6 +79,8 @@ _POSITION_KEYS = frozenset(
     {"type", "cx", "cy", "cz", "radius", "vradius", "dir", "layout", "ao", "mesher", "window", "seq"}
 )
 _MAX_SEQ = 2**53 - 1  # exact in JavaScript numbers
+_RETRY_AFTER = 1  # seconds a client told to reconnect should wait (another replica takes over)
+_SHUTDOWN_DETAIL = "the server is shutting down; reconnect"
 
 
 def _is_int(value: object) -> bool:
@@ -205,6 +208,8 @@ class WsSession:
         self.complete = True
         self.sent_in_plan = 0
         self.frames = state.frames.labels("ws")
+        self.drain = state.drain
+        self.draining = False  # told of the shutdown: sending what is in flight, nothing new
 
     # -- receiving ----------------------------------------------------------------------------
     async def receive_loop(self) -> None:
@@ -340,17 +345,46 @@ class WsSession:
             self.frames.inc()
             while self.outbox:  # e.g. a re-plan that arrived during the send
                 await self.send_json(self.outbox.popleft())
-        if self.planned and not self.complete and not (self.queue or self.building or self.ready):
+        if self.planned and not self.complete and not self.draining and not (self.queue or self.building or self.ready):
             self.complete = True
             await self.send_json({"type": "complete", "seq": self.seq, "sent": self.sent_in_plan})
 
+    def start_draining(self) -> None:
+        """The server is shutting down: tell the client, plan nothing more, keep what is in flight."""
+        self.draining = True
+        self.queue.clear()
+        self.next_position = None
+        self.outbox.append(
+            {"type": "shutdown", "detail": _SHUTDOWN_DETAIL, "retry_after": _RETRY_AFTER, "in_flight": self.in_flight()}
+        )
+
+    def in_flight(self) -> int:
+        return len(self.building) + len(self.ready)
+
     async def run(self, receiver: asyncio.Task[None]) -> None:
+        """Schedule until the client leaves (the receiver ends) or, once draining, until the frames
+        in flight are sent or the drain's deadline passed."""
+        draining = asyncio.ensure_future(self.drain.wait_started())
+        draining.add_done_callback(lambda _: self.wake.set())
+        try:
+            await self._run(receiver)
+        finally:
+            draining.cancel()
+
+    async def _run(self, receiver: asyncio.Task[None]) -> None:
         while True:
             self.wake.clear()
             if receiver.done():
                 return
+            if self.drain.started and not self.draining:
+                self.start_draining()
             timeout = None
-            if self.next_position is not None:
+            if self.draining:
+                self.next_position = None  # positions are read (and acks counted) but not planned
+                if (not self.outbox and not self.in_flight()) or self.drain.remaining() <= 0:
+                    return
+                timeout = self.drain.remaining()
+            elif self.next_position is not None:
                 due = self.last_replan + self.settings.ws_replan_interval
                 now = time.monotonic()
                 if now >= due:
@@ -359,7 +393,8 @@ class WsSession:
                     self.apply_position(pos)
                 else:
                     timeout = due - now
-            self.start_builds()
+            if not self.draining:
+                self.start_builds()
             await self.flush()
             with contextlib.suppress(TimeoutError):
                 async with asyncio.timeout(timeout):
@@ -401,12 +436,24 @@ async def chunk_socket(websocket: WebSocket, seed: str) -> None:
         limit = state.websockets.limit
         await _refuse(websocket, Close.TRY_AGAIN, None, f"too many WebSockets from {client} (limit {limit})")
         return
+    if state.drain.started:
+        state.websockets.release(client)
+        await _refuse(websocket, Close.RESTART, None, _SHUTDOWN_DETAIL)
+        return
     state.open.labels("ws").inc()
     session = WsSession(websocket, app.state.chunks, seed_int, settings, state)
     receiver = asyncio.ensure_future(session.receive_loop())
     receiver.add_done_callback(lambda t: t.cancelled() or t.exception())  # always retrieved
     try:
-        await session.run(receiver)
+        with state.drain.session():
+            await session.run(receiver)
+            if session.draining and not receiver.done():
+                # What was in flight is sent (or the deadline passed): the documented close.
+                session.close()
+                with contextlib.suppress(TimeoutError):  # a client that does not read: dropped
+                    async with asyncio.timeout(max(state.drain.remaining(), state.drain.margin)):
+                        await _refuse(websocket, Close.RESTART, None, _SHUTDOWN_DETAIL)
+                return
         if receiver.cancelled():
             return
         failure = receiver.exception()

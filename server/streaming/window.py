@@ -23,8 +23,10 @@ from starlette.responses import StreamingResponse
 from starlette.types import Message, Receive, Scope, Send
 
 from server.core.service import ChunkService, Overloaded
+from server.logs import QuietAbort
 from server.settings import Settings
 from server.streaming.ordering import Direction, normalise_direction
+from server.streaming.shutdown import Drain
 from worldgen.coords import ChunkCoord
 from worldgen.errors import OptionError
 from worldgen.options import MeshOptions
@@ -237,6 +239,7 @@ class StreamState:
             registry=registry,
         )
         self.open = Gauge("worldgen_streams_open", "Open streams", ["protocol"], registry=registry)
+        self.drain = Drain(settings.graceful_timeout)
 
     @classmethod
     def of(cls, app: Any) -> StreamState:
@@ -328,36 +331,62 @@ class FrameStreamResponse(StreamingResponse):
                 return
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        drain = StreamState.of(scope["app"]).drain if "app" in scope else None
+        started = False  # the response's head went out
+        blocked = False  # a write is waiting for the client to read
+
         async def timed_send(message: Message) -> None:
             # A client that stops reading blocks the send once the socket buffers are full; past
             # the timeout it loses the stream (a slowloris reader cannot hold a slot for ever).
             # asyncio.timeout, not wait_for: wait_for can swallow a cancellation that races with the
             # send completing, and then the stream would go on building for a gone client.
+            nonlocal started, blocked
+            blocked = True
             try:
                 async with asyncio.timeout(self._send_timeout):
                     await send(message)
             except TimeoutError:
                 raise SlowClient(f"a write blocked for {self._send_timeout:g} s") from None
+            finally:
+                blocked = False
+            started = True
 
         streaming = asyncio.ensure_future(self.stream_response(timed_send))
         listening = asyncio.ensure_future(self._wait_disconnect(receive))
+        stopping = asyncio.ensure_future(drain.wait_deadline() if drain is not None else asyncio.Event().wait())
+        cut = False  # the shutdown deadline came first: end the body at a frame boundary
         try:
-            await asyncio.wait({streaming, listening}, return_when=asyncio.FIRST_COMPLETED)
+            try:
+                await asyncio.wait({streaming, listening, stopping}, return_when=asyncio.FIRST_COMPLETED)
+            except asyncio.CancelledError:
+                if drain is None or not drain.started:
+                    raise
+                # The server cancels what outlives its grace period: end as at the deadline, since
+                # a traceback for a stream that was merely long helps nobody.
+                cut = True
+            cut = cut or (stopping.done() and not streaming.done())
         finally:
             listening.cancel()
+            stopping.cancel()
             # Insist: a cancellation can be absorbed by library code that catches it, and this
             # task must not outlive the response (it would build the rest of the region).
+            # Cancelled in a send, the send wrote nothing (uvicorn writes a message at once, or
+            # waits for the client to drain first): what the client got ends at a frame boundary.
             while not streaming.done():
                 streaming.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
                     await asyncio.wait({streaming}, timeout=0.1)
             with contextlib.suppress(asyncio.CancelledError):
-                await asyncio.gather(streaming, listening, return_exceptions=True)
+                await asyncio.gather(streaming, listening, stopping, return_exceptions=True)
             aclose = getattr(self.body_iterator, "aclose", None)
             if aclose is not None:
                 with contextlib.suppress(Exception):
                     await aclose()
             self._on_close()
+        if cut:
+            assert drain is not None
+            await self._end_at_shutdown(send, started, blocked, drain)
+            return
         if streaming.done() and not streaming.cancelled():
             exc = streaming.exception()
             if isinstance(exc, StreamAborted | SlowClient):
@@ -366,3 +395,17 @@ class FrameStreamResponse(StreamingResponse):
                 log.warning("stream aborted: %s", exc)
             elif exc is not None and not isinstance(exc, OSError):
                 raise exc
+
+    async def _end_at_shutdown(self, send: Send, started: bool, blocked: bool, drain: Drain) -> None:
+        """The shutdown deadline: end the body now, with fewer frames than ``X-Chunk-Count`` (the
+        client sees the stream incomplete, every frame in it whole). A client that does not read
+        even that last empty chunk within the margin left loses the connection instead."""
+        try:
+            async with asyncio.timeout(max(drain.margin * 0.8, 0.05)):
+                if not started:
+                    await send({"type": "http.response.start", "status": self.status_code, "headers": self.raw_headers})
+                await send({"type": "http.response.body", "body": b"", "more_body": False})
+        except (TimeoutError, OSError) as exc:
+            reason = "the client did not read" if blocked or isinstance(exc, TimeoutError) else repr(exc)
+            raise QuietAbort(f"stream cut at shutdown: {reason}") from None
+        log.info("stream ended early by the shutdown (the client sees it incomplete)")

@@ -114,6 +114,9 @@ class Session:
         self.dropped = 0
         #: ``chunk_error`` messages received
         self.chunk_errors: list[ChunkError] = []
+        #: set by the server's ``shutdown`` message: seconds to wait before reconnecting (the session
+        #: then ends with a ``SessionError`` of code 1012 once the frames in flight have arrived)
+        self.retry_after: float | None = None
 
     # -- lifecycle ----------------------------------------------------------------------------
     async def __aenter__(self) -> Session:
@@ -317,6 +320,8 @@ class Session:
                     self._want = (plan.centre, plan.radius, plan.vradius)  # now exact
             elif kind == "complete":
                 self._complete_seq = msg.get("seq")
+            elif kind == "shutdown":
+                self.retry_after = float(msg.get("retry_after", 1))
             elif kind == "chunk_error":
                 self.chunk_errors.append(ChunkError(ChunkCoord(*(int(c) for c in msg["chunk"])), str(msg["detail"])))
             elif kind == "error":

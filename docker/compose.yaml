@@ -8,6 +8,8 @@
 # Variables: WORLDGEN_HTTP_PORT (8080), WORLDGEN_BIND (127.0.0.1; 0.0.0.0 to serve other hosts),
 # WORLDGEN_IMAGE / NGINX_IMAGE / REDIS_IMAGE (the tags scripts/docker-build makes), BASE_IMAGE for
 # `docker-compose build`. Every container runs as a non-root user on a read-only root filesystem.
+# WORLDGEN_SECRETS: the directory of the secrets (redis_password, redis_mac_key); the default,
+# ./secrets/dev, holds published development values: never use them beyond this machine.
 # See docs/deploy.md.
 version: "2.4"
 
@@ -22,7 +24,11 @@ services:
     scale: 2
     environment:
       WORLDGEN_REDIS_URL: redis://redis:6379/0
-      WORLDGEN_FORWARDED_ALLOW_IPS: "*"  # only nginx reaches the replicas: trust its X-Forwarded-For
+      WORLDGEN_REDIS_PASSWORD_FILE: /run/secrets/redis_password
+      WORLDGEN_REDIS_MAC_KEY_FILE: /run/secrets/redis_mac_key
+      # Trust X-Forwarded-For only from the stack's own network (nginx overwrites it with the address
+      # that connected to it); anything else that reaches a replica is counted as itself.
+      WORLDGEN_FORWARDED_ALLOW_IPS: ${WORLDGEN_SUBNET:-172.30.86.0/24}
       WORLDGEN_WORKERS: "1"
       WORLDGEN_CACHE_BYTES: "268435456"
       WORLDGEN_LOG_LEVEL: warning
@@ -34,6 +40,7 @@ services:
     cpus: 1.0
     mem_limit: 1g
     restart: unless-stopped
+    secrets: [redis_password, redis_mac_key]
     networks:
       default:
         # nginx.conf resolves tasks.worldgen (the name swarm gives a service's tasks)
@@ -72,3 +79,20 @@ services:
     security_opt: ["no-new-privileges:true"]
     mem_limit: 768m
     restart: unless-stopped
+    secrets: [redis_password]  # the image's entrypoint refuses to start without it
+
+secrets:
+  # Redis's password (requirepass) and the key the replicas sign their Redis values with: files of
+  # one line. Generate your own: docs/deploy.md, "Securing Redis".
+  redis_password:
+    file: ${WORLDGEN_SECRETS:-./secrets/dev}/redis_password
+  redis_mac_key:
+    file: ${WORLDGEN_SECRETS:-./secrets/dev}/redis_mac_key
+
+networks:
+  default:
+    # A fixed subnet, so that the replicas can trust exactly this network's X-Forwarded-For
+    # (WORLDGEN_FORWARDED_ALLOW_IPS above). Set WORLDGEN_SUBNET if it overlaps one of the host's.
+    ipam:
+      config:
+        - subnet: ${WORLDGEN_SUBNET:-172.30.86.0/24}

@@ -7,11 +7,13 @@
 #
 # Every service uses endpoint_mode: dnsrr (DNS round robin, no virtual IP): swarm's VIP load
 # balancing and its ingress routing mesh need IPVS, which some kernels (this machine's) lack. nginx
-# resolves tasks.worldgen on Docker's DNS (127.0.0.11) every 5 s and spreads requests over the
+# resolves tasks.worldgen on Docker's DNS (127.0.0.11) every second and spreads requests over the
 # tasks, so tasks that are added, moved or replaced are picked up without a reload. nginx's port is
 # published in mode: host on the nodes that run it (swarm cannot bind it to one address: firewall
 # it, or put a load balancer / CDN in front). On several hosts the images must come from a registry
-# every node can pull from (set WORLDGEN_IMAGE, NGINX_IMAGE, REDIS_IMAGE).
+# every node can pull from (set WORLDGEN_IMAGE, NGINX_IMAGE, REDIS_IMAGE). The secrets (Redis's
+# password, the replicas' MAC key) are read from WORLDGEN_SECRETS (default ./secrets/dev: published
+# development values, never for production) into swarm secrets; see docs/deploy.md.
 version: "3.8"
 
 services:
@@ -19,7 +21,11 @@ services:
     image: ${WORLDGEN_IMAGE:-voxel-worldgen:latest}
     environment:
       WORLDGEN_REDIS_URL: redis://redis:6379/0
-      WORLDGEN_FORWARDED_ALLOW_IPS: "*"  # only nginx reaches the replicas: trust its X-Forwarded-For
+      WORLDGEN_REDIS_PASSWORD_FILE: /run/secrets/redis_password
+      WORLDGEN_REDIS_MAC_KEY_FILE: /run/secrets/redis_mac_key
+      # Trust X-Forwarded-For only from the backend network (nginx overwrites it with the address
+      # that connected to it); anything else that reaches a replica is counted as itself.
+      WORLDGEN_FORWARDED_ALLOW_IPS: ${WORLDGEN_SUBNET:-10.86.0.0/20}
       WORLDGEN_WORKERS: "1"
       WORLDGEN_CACHE_BYTES: "268435456"
       WORLDGEN_LOG_LEVEL: warning
@@ -30,6 +36,7 @@ services:
         tmpfs:
           size: 268435456
     cap_drop: [ALL]
+    secrets: [redis_password, redis_mac_key]
     networks: [backend]
     deploy:
       replicas: 2
@@ -54,6 +61,7 @@ services:
         tmpfs:
           size: 16777216
     cap_drop: [ALL]
+    secrets: [redis_password]  # the image's entrypoint refuses to start without it
     networks: [backend]
     deploy:
       replicas: 1
@@ -88,6 +96,17 @@ configs:
   nginx_conf:
     file: ./nginx.conf
 
+secrets:
+  redis_password:
+    file: ${WORLDGEN_SECRETS:-./secrets/dev}/redis_password
+  redis_mac_key:
+    file: ${WORLDGEN_SECRETS:-./secrets/dev}/redis_mac_key
+
 networks:
   backend:
     driver: overlay
+    # A fixed subnet, so that the replicas can trust exactly this network's X-Forwarded-For
+    # (WORLDGEN_FORWARDED_ALLOW_IPS above). Set WORLDGEN_SUBNET if it overlaps one in use.
+    ipam:
+      config:
+        - subnet: ${WORLDGEN_SUBNET:-10.86.0.0/20}

@@ -12,14 +12,17 @@ dockerd / docker-compose / debootstrap missing: scripts/install-system-deps inst
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import json
 import os
 import re
 import shutil
+import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -28,6 +31,8 @@ from pathlib import Path
 import httpx
 import pytest
 from server_fixtures import free_port
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
 
 from worldgen import World
 
@@ -289,6 +294,72 @@ def test_a_chunk_built_by_one_replica_is_a_redis_hit_on_the_other(stack: Stack, 
     assert metric(stack.engine, b, "worldgen_shared_cache_hits_total") == hits_b + 1  # B read it from Redis
 
 
+def _open_stream(base: str, path: str, forged: str) -> tuple[socket.socket, int, bytes]:
+    """A stream GET through nginx with a made-up X-Forwarded-For; the socket is held, unread, so the
+    stream stays open. Returns the socket, the status and what came with the head (a 429's body)."""
+    host, port = base.removeprefix("http://").split(":")
+    sock = socket.create_connection((host, int(port)), timeout=30)
+    sock.sendall(f"GET {path} HTTP/1.1\r\nHost: {host}\r\nX-Forwarded-For: {forged}\r\n\r\n".encode())
+    data = b""
+    while b"\r\n\r\n" not in data:
+        part = sock.recv(65536)
+        if not part:
+            break
+        data += part
+    status = int(data.split(b" ", 2)[1])
+    if status != 200:  # a refusal is short: read its body too
+        with contextlib.suppress(OSError):
+            sock.settimeout(2)
+            data += sock.recv(65536)
+    return sock, status, data
+
+
+def test_a_forged_x_forwarded_for_does_not_lift_the_per_client_limits(stack: Stack) -> None:
+    """Issue 15 item 1. Each stream and WebSocket comes from the same address (this host) with a
+    different made-up X-Forwarded-For. nginx overwrites the header with the address that connected,
+    the replicas trust only the stack's network, so all of them count as one client: at most
+    max_streams_per_client (4) streams and 4 WebSockets per replica (nginx spreads them over the 2),
+    and the refusals name the real address, not a forged one."""
+    replicas = len(stack.ids("worldgen"))
+    limit = 4  # max_streams_per_client and max_ws_per_client, the defaults
+    tries = limit * replicas + 1  # one more than all replicas together may accept from one client
+    forged = [f"10.9.{i}.1" for i in range(tries)]
+    held: list[socket.socket] = []
+    try:
+        statuses, refusals = [], []
+        for addr in forged:
+            sock, status, data = _open_stream(stack.url, "/v1/worlds/xff/stream?cx=0&cy=0&cz=0&radius=6", addr)
+            held.append(sock)
+            statuses.append(status)
+            if status != 200:
+                refusals.append(data.decode("latin1"))
+        accepted = statuses.count(200)
+        assert accepted <= limit * replicas and statuses.count(429) == tries - accepted, statuses
+        assert refusals and all("too many concurrent streams from " in r for r in refusals), refusals
+        assert not any("10.9." in r for r in refusals), refusals  # the forged address was not believed
+    finally:
+        for sock in held:
+            sock.close()
+    url = stack.url.replace("http://", "ws://") + "/v1/worlds/xff/ws"
+    with contextlib.ExitStack() as sockets:  # every WebSocket stays open until the end
+        closes: list[int] = []
+        for addr in forged:
+            ws = sockets.enter_context(connect(url, additional_headers={"X-Forwarded-For": addr}, open_timeout=10))
+            try:  # a refused one may be closed before the ping goes out
+                ws.send(json.dumps({"type": "ping"}))
+                reply = json.loads(ws.recv(timeout=10))
+                if reply["type"] == "error":
+                    assert "10.9." not in reply["detail"], reply  # the forged address was not believed
+                    ws.recv(timeout=10)
+            except ConnectionClosed as exc:
+                closes.append(exc.rcvd.code if exc.rcvd else -1)
+                assert exc.rcvd and "10.9." not in exc.rcvd.reason, exc
+            else:
+                assert reply == {"type": "pong"}, reply
+        assert closes and set(closes) == {1013}, closes
+        assert tries - len(closes) <= limit * replicas, closes
+
+
 def test_containers_run_as_non_root_on_a_read_only_root_filesystem(stack: Stack) -> None:
     for service in ("worldgen", "nginx", "redis"):
         for c in stack.ids(service):
@@ -315,7 +386,8 @@ def test_a_stopped_replica_costs_no_request(stack: Stack, world: World) -> None:
     a, b = stack.ids("worldgen")
     stack.engine.docker("stop", "-t", "5", b)
     try:
-        # new chunks (nginx misses): the first ones still go to b's address (DNS cached for 5 s)
+        # new chunks (nginx misses): the first ones may still go to b's address (each nginx worker
+        # caches the lookup for `valid`, docker/nginx.conf)
         # and are retried on a
         coords = [(x, 2, 21) for x in range(12)]
         get_chunks(stack.url, coords, world, **{"Accept-Encoding": "identity"})
@@ -383,6 +455,22 @@ class Swarm:
         return [line.split()[0] for line in out.splitlines() if " Running " in f" {line} "]
 
 
+def delete_stale_vxlans() -> list[str]:
+    """Delete the overlay vxlan devices a torn-down swarm left in the host's network namespace.
+
+    Docker creates an overlay's vxlan device (`vx-<VNI>-<network>`) here and then moves it into the
+    overlay's own namespace. One left behind (seen once, probably from leaving the swarm while its
+    stack was still being removed) holds its VNI, and every later overlay that gets the same VNI
+    (a new single-node swarm's first network: 4097) fails to start ("error creating vxlan
+    interface: file exists", every task rejected). No engine but the one this module starts runs
+    here (engine_lock), so one left in the host namespace is stale."""
+    out = subprocess.run(["ip", "-o", "link", "show", "type", "vxlan"], capture_output=True, text=True).stdout
+    names = [m.group(1) for m in re.finditer(r"^\d+: (vx-[0-9a-f]+-[^:@\s]+)", out, re.M)]
+    for name in names:
+        subprocess.run(["ip", "link", "delete", name], capture_output=True, timeout=30)
+    return names
+
+
 @pytest.fixture(scope="module")
 def swarm(images: Engine) -> Iterator[Swarm]:
     eng = images
@@ -390,6 +478,9 @@ def swarm(images: Engine) -> Iterator[Swarm]:
     eng.env["WORLDGEN_HTTP_PORT"] = str(port)
     name = f"wgswarm{os.getpid()}"
     start = time.monotonic()
+    stale = delete_stale_vxlans()
+    if stale:
+        print(f"deleted stale overlay vxlan devices: {stale}", file=sys.stderr)
     try:
         eng.docker("swarm", "init", "--advertise-addr", "127.0.0.1")
         eng.run(DOCKER, "stack", "deploy", "--resolve-image", "never", "-c", "docker/stack.yaml", name)
@@ -403,6 +494,15 @@ def swarm(images: Engine) -> Iterator[Swarm]:
         yield s
     finally:
         eng.run(DOCKER, "stack", "rm", name, check=False)
+        # `stack rm` returns at once; leaving the swarm while its tasks and network are still being
+        # torn down is how an overlay's vxlan device gets left behind (delete_stale_vxlans)
+        label = f"label=com.docker.stack.namespace={name}"
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (
+            eng.docker("ps", "-aq", "--filter", label, check=False)
+            or eng.docker("network", "ls", "-q", "--filter", label, check=False)
+        ):
+            time.sleep(0.5)
         eng.docker("swarm", "leave", "--force", check=False)
 
 
@@ -418,29 +518,98 @@ def test_swarm_serves_byte_identical_chunks_from_two_replicas(swarm: Swarm, worl
     assert len(containers) == 2
 
 
+class SwarmWatch:
+    """What nginx's side of the overlay looks like, sampled every ~0.5 s while a test runs: Docker's
+    DNS answer for tasks.worldgen (from inside the nginx container), the running tasks' addresses,
+    and the neighbour (ARP) table of nginx's network namespace. Printed, with nginx's error log,
+    when the test fails: what a flake needs to be explained."""
+
+    def __init__(self, swarm: Swarm) -> None:
+        self.swarm = swarm
+        eng = swarm.engine
+        self.nginx = eng.docker("ps", "-q", "--filter", f"name={swarm.name}_nginx").split()[0]
+        self.pid = eng.docker("inspect", "-f", "{{.State.Pid}}", self.nginx)
+        self.t0 = time.monotonic()
+        self.samples: list[str] = []
+        self.events: list[str] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def stamp(self) -> str:
+        return f"{time.monotonic() - self.t0:7.2f}"
+
+    def event(self, text: str) -> None:
+        self.events.append(f"{self.stamp()} {text}")
+
+    def _sample(self) -> str:
+        eng = self.swarm.engine
+        dns = eng.docker("exec", self.nginx, "getent", "ahostsv4", "tasks.worldgen", check=False)
+        listed = sorted({line.split()[0] for line in dns.splitlines() if line.strip()})
+        tasks = eng.docker("ps", "-q", "--filter", f"name={self.swarm.name}_worldgen").split()
+        fmt = "{{.Name}}={{range .NetworkSettings.Networks}}{{.IPAddress}}{{end}}"
+        running = eng.docker("inspect", "-f", fmt, *tasks, check=False).split() if tasks else []
+        neigh = subprocess.run(["nsenter", "-t", self.pid, "-n", "ip", "-4", "neigh"], capture_output=True,
+                               text=True, timeout=10).stdout.strip().replace("\n", "; ")
+        return f"{self.stamp()} dns={listed} tasks={running} neigh=[{neigh}]"
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.samples.append(self._sample())
+            except Exception as exc:  # diagnostics only: never fail the test here
+                self.samples.append(f"{self.stamp()} sample failed: {exc!r}")
+            self._stop.wait(0.5)
+
+    def __enter__(self) -> SwarmWatch:
+        self.samples.append(self._sample())
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=30)
+
+    def report(self) -> str:
+        eng = self.swarm.engine
+        log = eng.run(DOCKER, "logs", "-t", self.nginx, check=False, timeout=60)
+        tail = "\n".join((log.stdout + log.stderr).splitlines()[-80:])
+        return ("\n--- events\n" + "\n".join(self.events) + "\n--- samples\n" + "\n".join(self.samples)
+                + f"\n--- nginx log (now {time.strftime('%H:%M:%S', time.gmtime())} UTC)\n" + tail)
+
+
 def test_swarm_replaces_a_killed_task_and_no_request_fails(swarm: Swarm, world: World) -> None:
     eng = swarm.engine
     swarm.routable(2)  # the property under test needs a second task nginx knows of
     before = set(swarm.running())
     victim = eng.docker("ps", "-q", "--filter", f"name={swarm.name}_worldgen").split()[0]
-    eng.docker("kill", victim)
     coords = iter([(x, 2, z) for z in range(40, 60) for x in range(-10, 10)])
     failures: list[str] = []
     served = 0
     deadline = time.monotonic() + 90
     replaced = False
-    with httpx.Client(base_url=swarm.url, timeout=30, headers={"Accept-Encoding": "identity"}) as client:
+    with SwarmWatch(swarm) as watch, httpx.Client(
+        base_url=swarm.url, timeout=30, headers={"Accept-Encoding": "identity"}
+    ) as client:
+        watch.event(f"kill {victim[:12]} ({time.strftime('%H:%M:%S', time.gmtime())} UTC)")
+        eng.docker("kill", victim)
+        watch.event("killed")
         while time.monotonic() < deadline:
             c = next(coords)
+            t = time.monotonic()
             r = client.get(MESH.format(*c))
             served += 1
             if r.status_code != 200 or r.content != world.chunk_mesh(*c):
                 failures.append(f"{c}: {r.status_code} {r.text[:120]}")
+                watch.event(f"{c} {r.status_code} after {time.monotonic() - t:.2f} s")
             now = set(swarm.running())
             if len(now) == 2 and now != before:
+                if not replaced:
+                    watch.event(f"replaced: {sorted(now)}")
                 replaced = True
                 if served >= 20:
                     break
-    assert not failures, f"{len(failures)} of {served} requests failed while a task was replaced: {failures[:5]}"
-    assert replaced, "swarm did not replace the killed task within 90 s"
-
+    report = watch.report()
+    print(report, file=sys.stderr)  # shown with -rP, or with the failure
+    failed = f"{len(failures)} of {served} requests failed while a task was replaced: {failures[:5]}"
+    assert not failures, failed + report
+    assert replaced, "swarm did not replace the killed task within 90 s" + report

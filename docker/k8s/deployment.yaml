@@ -1,7 +1,9 @@
 # Stateless replicas of the service. Readiness is /readyz (the pool has warmed its kernels: a
 # new pod gets traffic only then, a second or two after start with the kernels compiled into the
 # image); liveness is /healthz. Non-root, read-only root filesystem; /tmp is a memory-backed
-# emptyDir (the numba cache is copied there from the image at start).
+# emptyDir (the numba cache is copied there from the image at start). The shared cache's secrets
+# (secret.yaml: Redis's password, the MAC key) are mounted read-only at /run/secrets, where the
+# ConfigMap's WORLDGEN_REDIS_*_FILE point.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -65,9 +67,16 @@ spec:
             capabilities: {drop: [ALL]}
           volumeMounts:
             - {name: tmp, mountPath: /tmp}
+            - {name: secrets, mountPath: /run/secrets, readOnly: true}
       volumes:
         - name: tmp
           emptyDir: {medium: Memory, sizeLimit: 256Mi}
+        - name: secrets
+          secret:
+            secretName: worldgen-redis
+            items:
+              - {key: redis-password, path: redis_password}
+              - {key: mac-key, path: redis_mac_key}
 ---
 apiVersion: policy/v1
 kind: PodDisruptionBudget

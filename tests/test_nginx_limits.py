@@ -167,3 +167,29 @@ def test_overload_and_abuse_are_refused_by_nginx_with_retry_after(tmp_path: Path
                 assert all(client.get("/healthz").status_code == 200 for _ in range(20))
         finally:
             proxy.stop()
+
+
+def test_requests_in_progress_are_capped_per_client_address(tmp_path: Path) -> None:
+    """The bare server has no per-address cap on connections; in the deployed stack nginx's
+    ``limit_conn perclientconn`` bounds the requests one address has in progress (slow readers
+    included), while another address is still served."""
+    from server_fixtures import start_server
+
+    with start_server(workers=2, build_delay=1.5) as slow:
+        proxy = start_nginx(slow.url.removeprefix("http://"), tmp_path, {"limit_conn perclientconn": "2"})
+        try:
+            def get(i: int, source: str) -> httpx.Response:
+                transport = httpx.HTTPTransport(local_address=source)
+                with httpx.Client(base_url=proxy.url, timeout=30, transport=transport) as client:
+                    return client.get(f"/v1/worlds/per-address/chunks/{i}/0/0/mesh")
+
+            with concurrent.futures.ThreadPoolExecutor(4) as ex:
+                held = [ex.submit(get, i, "127.0.0.1") for i in range(2)]
+                time.sleep(0.3)  # both builds in progress: this address's 2 are taken
+                third = get(2, "127.0.0.1")
+                other = ex.submit(get, 3, "127.0.0.2")
+                assert [f.result().status_code for f in held] == [200, 200]
+                assert other.result().status_code == 200
+            assert third.status_code == 503 and third.headers["retry-after"] == "1"
+        finally:
+            proxy.stop()

@@ -189,6 +189,13 @@ def test_malformed_ws_messages_get_an_error_and_a_close_code(
         assert closed.value.rcvd is not None and closed.value.rcvd.code == code
 
 
+@pytest.mark.parametrize("seed", ["%ff", "%fe", "a%80b"])
+def test_a_seed_that_is_not_utf8_is_refused_not_replaced(server: RunningServer, seed: str) -> None:
+    with connect(ws_url(server.url, seed=seed), open_timeout=10) as ws:
+        error = json.loads(ws.recv(timeout=10))
+        assert error["code"] == 1008 and error["field"] == "seed", error
+
+
 def test_bad_seed_is_refused(server: RunningServer) -> None:
     with connect(ws_url(server.url, seed="x" * 65), open_timeout=10) as ws:
         error = json.loads(ws.recv(timeout=10))

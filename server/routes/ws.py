@@ -29,6 +29,7 @@ from fastapi import APIRouter, WebSocket
 from starlette.websockets import WebSocketDisconnect
 
 from server.core.service import ChunkService
+from server.routes.deps import get_seed
 from server.settings import Settings
 from server.streaming.ordering import Direction, Region, replan
 from server.streaming.window import (
@@ -42,7 +43,6 @@ from server.streaming.window import (
 from worldgen.coords import ChunkCoord, check_chunk_coord
 from worldgen.errors import WorldgenError
 from worldgen.options import MeshOptions, check_ao, check_layout, check_mesher
-from worldgen.seeds import seed_to_int
 
 __all__ = ["Close", "ProtocolError", "router"]
 
@@ -426,7 +426,7 @@ async def chunk_socket(websocket: WebSocket, seed: str) -> None:
     settings: Settings = app.state.settings
     state = StreamState.of(app)
     try:
-        seed_int = seed_to_int(seed)
+        seed_int = await get_seed(websocket, seed)  # from the raw path, as for every other route
     except WorldgenError as exc:
         await _refuse(websocket, Close.POLICY, exc.field, str(exc))
         return

@@ -86,8 +86,9 @@ class _TimedBody:
             if self.body_done or self.expired:
                 return await receive() if not self.expired else {"type": "http.disconnect"}
             remaining = self.deadline - asyncio.get_running_loop().time()
-            try:
-                message = await asyncio.wait_for(receive(), max(0.0, remaining))
+            try:  # asyncio.timeout lets receive() run first: a body already read is never a 408
+                async with asyncio.timeout(max(0.0, remaining)):
+                    message = await receive()
             except TimeoutError:
                 self.expired = True
                 if not self.started:

@@ -297,12 +297,23 @@ CANONICAL = "/v1/worlds/hello/chunks/1/0/0/mesh"
         ("/v1/worlds/hello/chunks/1/0/0/mesh?layout=compact&layout=compact", "layout"),
         ("/v1/worlds/hello/chunks/1/0/0/mesh?ao=%204", "ao"),
         ("/v1/worlds/hello/chunks/1/0/0/voxels?padding=01", "padding"),
+        ("/v1/worlds/hello/chunks/1/0/0/voxels?padding=%31", "padding"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?layout=%73tandard", "layout"),
     ],
 )
 def test_a_chunk_has_one_url(client: httpx.Client, server: RunningServer, path: str, field: str) -> None:  # noqa: F811
     r = client.get(server.url + path)
     assert r.status_code == 422, (path, r.status_code)
     assert r.json()["field"] == field
+
+
+@pytest.mark.parametrize("path", ["/v1/worlds/s/chunks/0/0/0/%6Desh", "/v1/%77orlds/s/chunks/0/0/0/voxels"])
+def test_a_percent_encoded_chunk_path_is_not_a_chunk_url(
+    client: httpx.Client, server: RunningServer, path: str  # noqa: F811
+) -> None:
+    """Its decoded form is a chunk route's, its raw form (the one spelling) is not: 404, not a 500."""
+    r = client.get(server.url + path)
+    assert r.status_code == 404 and r.json()["field"] is None
 
 
 def test_unknown_query_parameters_are_ignored(client: httpx.Client, server: RunningServer) -> None:  # noqa: F811

@@ -20,8 +20,9 @@ import asyncio
 import time
 from collections.abc import Callable, Coroutine
 from typing import Any
+from urllib.parse import quote
 
-from starlette.responses import Response
+from starlette.responses import JSONResponse, Response
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from server.chunks.reply import etag_matches, failure_response, negotiate_encoding, variant_headers
@@ -52,7 +53,9 @@ class ChunkEndpoint:
         return self._found
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if (
+        if scope["type"] == "lifespan":
+            self._found = None  # a new lifespan makes a new service (tests restart apps)
+        elif (
             scope["type"] == "http"
             and scope["method"] in _METHODS
             and scope["path"].startswith("/v1/worlds/")
@@ -74,13 +77,14 @@ async def serve_chunk(service: ChunkService, metrics: Metrics, scope: Scope, rec
     request latency histogram."""
     start = time.perf_counter()
     status = await _answer(service, metrics, scope, receive, send)
-    route = scope["route_template"]
+    route = scope.get("route_template", "<unmatched>")
     metrics.observe_request(scope["method"], route, status, time.perf_counter() - start)
 
 
 async def _answer(service: ChunkService, metrics: Metrics, scope: Scope, receive: Receive, send: Send) -> int:
     match = match_chunk_path(_raw_path(scope))
-    assert match is not None
+    if match is None:  # a route's decoded path matched, the raw one does not (e.g. %6Desh): not a chunk URL
+        return await _send(_NOT_FOUND, scope, receive, send)
     scope["route_template"] = MESH_ROUTE if match[5] == b"mesh" else VOXELS_ROUTE
     try:
         request = parse_chunk_request(match, scope["query_string"])
@@ -162,7 +166,10 @@ async def _disconnect(receive: Receive) -> None:
 
 def _raw_path(scope: Scope) -> bytes:
     raw: bytes | None = scope.get("raw_path")
-    return raw if raw else scope["path"].encode("utf-8")
+    return raw if raw else quote(scope["path"], safe="/").encode("ascii")
+
+
+_NOT_FOUND = JSONResponse({"detail": "Not Found", "field": None}, status_code=404)
 
 
 def _etag(service: ChunkService, request: ChunkRequest) -> str:

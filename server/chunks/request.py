@@ -14,7 +14,7 @@ import functools
 import re
 from dataclasses import dataclass
 from typing import Literal
-from urllib.parse import parse_qsl, unquote_to_bytes
+from urllib.parse import unquote_to_bytes
 
 from worldgen.coords import ChunkCoord, check_chunk_coord
 from worldgen.errors import CoordinateError, OptionError, SeedError
@@ -106,13 +106,14 @@ def _query(raw: bytes, kind: Kind) -> tuple[MeshOptions, int]:
     """The mesh options and padding of a query string (memoised: the valid ones are few)."""
     names = _MESH_PARAMS if kind == "mesh" else _VOXEL_PARAMS
     given: dict[str, str] = {}
-    if raw:
-        for key, value in parse_qsl(raw.decode("latin-1"), keep_blank_values=True):
-            if key not in names:
-                continue
-            if key in given:
-                raise OptionError(key, "given more than once")
-            given[key] = value
+    # Raw, not percent-decoded: "padding=%31" or "pad%64ing=1" would be other spellings of one URL.
+    for pair in raw.decode("latin-1").split("&") if raw else ():
+        key, _, value = pair.partition("=")
+        if key not in names:
+            continue
+        if key in given:
+            raise OptionError(key, "given more than once")
+        given[key] = value
     if kind == "voxels":
         return _DEFAULT_OPTIONS, parse_padding(given.get("padding"))
     return MeshOptions.parse(given.get("layout"), given.get("ao"), given.get("mesher")), DEFAULT_PADDING

@@ -338,7 +338,8 @@ class WorkerPool:
             assert loop is not None
             job = Job(key, fn, args, loop.create_future(), lane=lane)
             job.future.add_done_callback(_retrieve)
-            job.timer = loop.call_later(self.job_timeout, self._on_timeout, job)
+            if lane == "chunk":  # a map job's time runs from its hand-out: its lane waits for chunks
+                job.timer = loop.call_later(self.job_timeout, self._on_timeout, job)
             self.submitted += 1
             self._jobs[key] = job
             self._queue_of(job)[key] = job
@@ -397,6 +398,8 @@ class WorkerPool:
         self._write(w, struct.pack("!i", len(payload)) + payload)
         job.started = True
         job.started_at = time.monotonic()
+        if job.timer is None:
+            job.timer = self._loop.call_later(self.job_timeout, self._on_timeout, job)
         w.jobs[job_id] = job
         if job.lane == "map":
             w.map_jobs += 1

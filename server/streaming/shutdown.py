@@ -65,6 +65,7 @@ class Drain:
         def handler(sig: int, frame: FrameType | None) -> None:
             prev = previous[sig]
             if self.started or self._handover is not None:
+                self._handover = None  # the server gets this signal now, not the first one later too
                 prev(sig, frame)  # a second signal: shut down now
                 return
             self._handover = lambda: prev(sig, frame)

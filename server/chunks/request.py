@@ -76,15 +76,16 @@ def match_chunk_path(raw_path: bytes) -> re.Match[bytes] | None:
 def parse_chunk_request(match: re.Match[bytes], query: bytes) -> ChunkRequest:
     """The request of a path matched by :func:`match_chunk_path` and its raw query string."""
     seed_text, x, y, z, kind_bytes = match.groups()
-    seed = _seed(seed_text)
-    coord = check_chunk_coord(*(_coordinate(axis, value) for axis, value in zip(_AXES, (x, y, z), strict=True)))
+    seed = parse_seed_segment(seed_text)
+    coord = check_chunk_coord(*(parse_plain_integer(axis, value) for axis, value in zip(_AXES, (x, y, z), strict=True)))
     kind: Kind = "mesh" if kind_bytes == b"mesh" else "voxels"
     options, padding = _query(query, kind)
     return ChunkRequest(kind, seed, coord, options, padding)
 
 
 @functools.lru_cache(maxsize=4096)
-def _seed(raw: bytes) -> int:
+def parse_seed_segment(raw: bytes) -> int:
+    """A raw (percent-encoded) seed path segment as the world's seed; the other routes use it too."""
     try:
         text = unquote_to_bytes(raw).decode("utf-8")
     except UnicodeDecodeError:
@@ -94,7 +95,8 @@ def _seed(raw: bytes) -> int:
     return seed_to_int(text)
 
 
-def _coordinate(axis: str, raw: bytes) -> int:
+def parse_plain_integer(axis: str, raw: bytes) -> int:
+    """A raw path segment that must be a plain decimal integer (CoordinateError naming ``axis``)."""
     if _INTEGER.fullmatch(raw) is None:
         shown = raw[:24].decode("latin-1")
         raise CoordinateError(axis, f"must be a plain decimal integer, got {shown!r}")
@@ -120,7 +122,3 @@ def _query(raw: bytes, kind: Kind) -> tuple[MeshOptions, int]:
 
 
 _DEFAULT_OPTIONS = MeshOptions()
-
-# The same rules for the other routes' raw path segments (server/routes/deps.py).
-parse_seed_segment = _seed
-parse_plain_integer = _coordinate

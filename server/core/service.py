@@ -22,8 +22,8 @@ of the pool's low-priority map lane (a few at a time per map), and the bands' sc
 encoded into the PNG by one more map job: the bytes of ``World.render_map``. Identical map
 requests share one build.
 
-Concurrency contract for streaming callers: keep at most ``service.capacity`` misses outstanding
-(``capacity`` = 2 x workers + queue_limit), otherwise later requests get :class:`Overloaded`.
+Concurrency contract for streaming callers: keep at most the pool's ``capacity`` misses outstanding
+(2 x workers + queue_limit), otherwise later requests get :class:`Overloaded`.
 Cancelling an awaiting coroutine withdraws it from the job; a job nobody waits for any more is
 removed from the queue before a worker starts it.
 """
@@ -154,10 +154,6 @@ class ChunkService:
         """True while the map of ``etag`` is being built (a request for it joins that build)."""
         return etag in self._maps
 
-    def map_builds(self) -> int:
-        """Maps being built now."""
-        return len(self._maps)
-
     def map_retry_after(self) -> float:
         """Seconds until a map build is likely done (recent build times), 1..30."""
         return min(30.0, max(1.0, self._map_seconds))
@@ -273,23 +269,6 @@ class ChunkService:
         return bytes(memoryview(out))
 
     # -- state --------------------------------------------------------------------------------
-    def queue_depth(self) -> int:
-        """Jobs waiting for a worker (not yet started)."""
-        return self._pool.queue_depth()
-
-    def in_flight(self) -> int:
-        """Jobs handed to workers (running, or next in line in a worker)."""
-        return self._pool.running()
-
-    @property
-    def capacity(self) -> int:
-        """Misses that can be outstanding at once before :class:`Overloaded` (pool slots + queue limit)."""
-        return self._pool.capacity
-
-    @property
-    def cache(self) -> ResponseCache:
-        return self._cache
-
     @property
     def workers(self) -> int:
         return self._pool.workers

@@ -24,6 +24,7 @@ from typing import Any
 import httpx
 import pytest
 import redis
+import zstandard
 from prometheus_client import CollectorRegistry
 from server_fixtures import RunningServer, free_port, start_server
 
@@ -231,9 +232,9 @@ def test_round_trip_ttl_prefix_and_size_cap(redis_server: RedisServer) -> None:
         cache = _cache(redis_server, ttl=123, max_body_bytes=1000)
         try:
             assert await cache.get('"e1"') is None
-            assert await cache.put('"e1"', b"\x00body\xff")
-            assert await cache.get('"e1"') == b"\x00body\xff"
-            assert not await cache.put('"big"', b"x" * 1001)  # over the cap: not stored
+            assert await cache.store('"e1"', b"\x00body\xff")
+            assert await cache.get('"e1"') == (b"\x00body\xff", ())
+            assert not await cache.store('"big"', b"x" * 1001)  # over the cap: not stored
             assert await cache.get('"big"') is None
         finally:
             await cache.close()
@@ -245,18 +246,18 @@ def test_round_trip_ttl_prefix_and_size_cap(redis_server: RedisServer) -> None:
 
     asyncio.run(run())
     r = redis_server.client()
-    key = 'worldgen:mac1:"e1"'  # tagged values have their own prefix: older replicas never read them
+    key = 'worldgen:mac2:"e1"'  # each value format has its own prefix: other versions never read it
     assert r.get(key) == tagged(derive_mac_key(MAC_KEY), key, b"\x00body\xff")
     assert r.get(key).startswith(MAGIC)  # type: ignore[union-attr]
     assert 0 < r.ttl(key) <= 123
-    assert not r.exists('worldgen:mac1:"big"')
+    assert not r.exists('worldgen:mac2:"big"')
 
 
 def test_redis_down_is_a_fast_miss_then_the_breaker_skips_it_then_recovers(redis_server: RedisServer) -> None:
     async def run() -> None:
         cache = _cache(redis_server, timeout=0.2, failure_threshold=3, cooldown=0.5)
         try:
-            assert await cache.put('"k"', b"v")
+            assert await cache.store('"k"', b"v")
             redis_server.kill()
             for _ in range(3):  # refused connections: failures, each well within the timeout
                 start = time.perf_counter()
@@ -265,7 +266,7 @@ def test_redis_down_is_a_fast_miss_then_the_breaker_skips_it_then_recovers(redis
             assert cache.breaker.state == BreakerState.OPEN
             assert _value(cache, "worldgen_shared_cache_breaker_state") == 1
             assert await cache.get('"k"') is None  # skipped: Redis is not even asked
-            assert not await cache.put('"k2"', b"v2")
+            assert not await cache.store('"k2"', b"v2")
             assert _value(cache, "worldgen_shared_cache_skipped_total", op="get") == 1
             assert _value(cache, "worldgen_shared_cache_skipped_total", op="set") == 1
             assert _value(cache, "worldgen_shared_cache_errors_total", op="get") == 3
@@ -278,7 +279,7 @@ def test_redis_down_is_a_fast_miss_then_the_breaker_skips_it_then_recovers(redis
             assert await cache.get('"k"') is None  # the probe: a real miss
             assert cache.breaker.state == BreakerState.CLOSED
             assert _value(cache, "worldgen_shared_cache_breaker_state") == 0
-            assert await cache.put('"k"', b"v") and await cache.get('"k"') == b"v"
+            assert await cache.store('"k"', b"v") and await cache.get('"k"') == (b"v", ())
         finally:
             await cache.close()
 
@@ -289,7 +290,7 @@ def test_slow_redis_times_out_and_opens_the_breaker(redis_server: RedisServer) -
     async def run() -> None:
         cache = _cache(redis_server, timeout=0.1, failure_threshold=2, cooldown=30.0)
         try:
-            assert await cache.put('"k"', b"v")  # the connection is open and pooled
+            assert await cache.store('"k"', b"v")  # the connection is open and pooled
             redis_server.pause()  # SIGSTOP: the socket stays open, nothing answers
             try:
                 for _ in range(2):
@@ -317,6 +318,15 @@ def _metric(server: RunningServer, name: str) -> float:
     return float(m.group(1)) if m else 0.0
 
 
+def _stored(server: RunningServer, stores: float) -> None:
+    """Wait until ``server`` has stored ``stores`` bodies in Redis: a store is queued when the body
+    is built and written after the response has gone (off the request's path)."""
+    deadline = time.monotonic() + 10
+    while _metric(server, "worldgen_shared_cache_stores_total") < stores:
+        assert time.monotonic() < deadline, f"{server.url} did not store {stores} bodies within 10 s"
+        time.sleep(0.02)
+
+
 @pytest.fixture
 def replicas(redis_server: RedisServer) -> Iterator[tuple[RunningServer, RunningServer]]:
     settings: dict[str, Any] = {"workers": 1, "redis_url": redis_server.url, "redis_timeout": 0.2,
@@ -341,18 +351,25 @@ def test_a_chunk_built_by_one_replica_is_a_redis_hit_on_the_other(
     ra = httpx.get(a.url + path, headers=identity, timeout=30)
     assert ra.status_code == 200
     assert _metric(a, "worldgen_shared_cache_misses_total") == 1
-    assert _metric(a, "worldgen_shared_cache_stores_total") == 1
+    _stored(a, 1)
     rb = httpx.get(b.url + path, headers=identity, timeout=30)
     assert rb.status_code == 200
     assert _metric(b, "worldgen_shared_cache_hits_total") == 1
     assert _metric(b, "worldgen_shared_cache_stores_total") == 0  # B did not build it
     assert ra.content == rb.content == world.chunk_mesh(3, 2, -5)
     assert ra.headers["etag"] == rb.headers["etag"]
-    stored = redis_server.client().get("worldgen:mac1:" + ra.headers["etag"])
-    assert stored is not None and stored.startswith(MAGIC) and stored.endswith(ra.content)  # tagged
-    # compressed variants are made by each replica from the shared identity bytes
-    rz = httpx.get(b.url + path, headers={"Accept-Encoding": "gzip"}, timeout=30)
-    assert rz.headers["content-encoding"] == "gzip" and rz.content == ra.content
+    # Redis keeps the zstd variant A's worker made (an identity client asked: zstd is what the
+    # shared cache keeps), tagged; B served identity from it, and serves zstd without compressing.
+    key = "worldgen:mac2:" + ra.headers["etag"]
+    stored = redis_server.client().get(key)
+    zstd = zstandard.ZstdCompressor(level=3).compress(ra.content)
+    assert stored == tagged(derive_mac_key(MAC_KEY), key, zstd, "zstd") and stored.startswith(MAGIC)
+    rz = httpx.get(b.url + path, headers={"Accept-Encoding": "zstd"}, timeout=30)
+    assert rz.headers["content-encoding"] == "zstd" and rz.content == ra.content  # httpx decodes it
+    assert _metric(b, "worldgen_shared_cache_hits_total") == 1  # the same cached body: no new look-up
+    # another coding is made from the shared bytes (in B's pool)
+    rg = httpx.get(b.url + path, headers={"Accept-Encoding": "gzip"}, timeout=30)
+    assert rg.headers["content-encoding"] == "gzip" and rg.content == ra.content
 
 
 def test_requests_are_served_while_redis_is_down_and_the_metric_says_so(
@@ -421,13 +438,13 @@ def test_untagged_and_mistagged_values_are_misses_counted_and_warned_about_rate_
         other = _cache(redis_server, mac_key="another-key-0123456789")
         r = redis_server.client()
         try:
-            assert await cache.put('"good"', b"right bytes")
+            assert await cache.store('"good"', b"right bytes")
             good = r.get(cache.key('"good"'))
             assert good is not None
             r.set(cache.key('"old"'), b"right bytes")  # untagged: an older replica's (or anyone's) write
             r.set(cache.key('"short"'), MAGIC + b"x")  # too short to hold a tag
             r.set(cache.key('"swap"'), good)  # a valid value, under another key
-            assert await other.put('"forged"', b"wrong bytes")  # a well-formed tag, with a key we do not share
+            assert await other.store('"forged"', b"wrong bytes")  # a well-formed tag, with a key we do not share
             flipped = bytearray(good)
             flipped[-1] ^= 1
             r.set(cache.key('"flip"'), bytes(flipped))  # one bit of the body changed
@@ -435,9 +452,9 @@ def test_untagged_and_mistagged_values_are_misses_counted_and_warned_about_rate_
                 assert await cache.get(etag) is None, etag
             now[0] = 61.0  # the next rejection after the interval is logged again, with the count
             assert await cache.get('"old"') is None
-            assert await cache.get('"good"') == b"right bytes"
+            assert await cache.get('"good"') == (b"right bytes", ())
             # a rebuilt body stored over the poison verifies again
-            assert await cache.put('"flip"', b"right bytes") and await cache.get('"flip"') == b"right bytes"
+            assert await cache.store('"flip"', b"right bytes") and await cache.get('"flip"') == (b"right bytes", ())
         finally:
             await cache.close()
             await other.close()
@@ -452,7 +469,7 @@ def test_untagged_and_mistagged_values_are_misses_counted_and_warned_about_rate_
         logger.removeHandler(handler)
     warnings = [rec.getMessage() for rec in handler.records if "rejected" in rec.getMessage()]
     assert len(warnings) == 2, warnings  # six rejections, one warning per interval
-    assert 'worldgen:mac1:"old"' in warnings[0] and "untagged" in warnings[0]  # names the key
+    assert 'worldgen:mac2:"old"' in warnings[0] and "untagged" in warnings[0]  # names the key
     assert "4 more rejected" in warnings[1]
 
 
@@ -466,12 +483,15 @@ def test_a_wrong_body_written_straight_into_redis_is_refused_and_the_replica_ser
         # (chunk, what is written over the body replica A stored)
         ((4, 2, 6), lambda key, right, wrong: wrong),  # raw bytes: a real mesh, of another chunk
         ((4, 2, 7), lambda key, right, wrong: tagged(derive_mac_key("attacker-key-0123456789"), key, wrong)),
+        # the right tag over the body, but the coding byte changed (zstd bytes read as identity)
+        ((4, 2, 9), lambda key, right, wrong: right[: len(MAGIC) + 32] + b"i" + right[len(MAGIC) + 33 :]),
         ((4, 2, 8), lambda key, right, wrong: right[:-1] + bytes([right[-1] ^ 1])),  # one bit flipped
     ]
     for i, ((x, y, z), poison) in enumerate(cases, start=1):
         path = MESH.format(x=x, y=y, z=z)
         ra = httpx.get(a.url + path, headers=identity, timeout=30)  # A builds it and stores it in Redis
         assert ra.status_code == 200
+        _stored(a, i)
         etag = ra.headers["etag"]
         key = _redis_key(redis_server, etag)
         right = r.get(key)
@@ -484,10 +504,11 @@ def test_a_wrong_body_written_straight_into_redis_is_refused_and_the_replica_ser
         assert rb.content == world.chunk_mesh(x, y, z), f"case {i}: B served the poisoned bytes"
         assert rb.headers["etag"] == etag
         assert _metric(b, "worldgen_shared_cache_hits_total") == 0
+        _stored(b, i)
         assert r.get(key) == right, "B rebuilt the body and stored the right value over the poison"
     assert _metric(b, 'worldgen_shared_cache_rejected_total{reason="untagged"}') == 1
-    assert _metric(b, 'worldgen_shared_cache_rejected_total{reason="mac"}') == 2
-    assert _metric(b, "worldgen_shared_cache_stores_total") == 3
+    assert _metric(b, 'worldgen_shared_cache_rejected_total{reason="mac"}') == 3
+    assert _metric(b, "worldgen_shared_cache_stores_total") == 4
 
 
 def test_a_valid_value_copied_under_another_key_is_refused(
@@ -499,6 +520,7 @@ def test_a_valid_value_copied_under_another_key_is_refused(
     r = redis_server.client()
     one = httpx.get(a.url + MESH.format(x=9, y=2, z=9), headers=identity, timeout=30)
     two = httpx.get(a.url + MESH.format(x=9, y=2, z=10), headers=identity, timeout=30)
+    _stored(a, 2)
     key_one, key_two = _redis_key(redis_server, one.headers["etag"]), _redis_key(redis_server, two.headers["etag"])
     r.set(key_two, r.get(key_one))  # type: ignore[arg-type]
     rb = httpx.get(b.url + MESH.format(x=9, y=2, z=10), headers=identity, timeout=30)
@@ -513,8 +535,10 @@ def test_replicas_sign_with_the_shared_key_so_a_forger_without_it_is_refused(
     identity = {"Accept-Encoding": "identity"}
     r = redis_server.client()
     ra = httpx.get(a.url + MESH.format(x=12, y=2, z=3), headers=identity, timeout=30)
+    _stored(a, 1)
     key = _redis_key(redis_server, ra.headers["etag"])
-    assert r.get(key) == tagged(derive_mac_key(MAC_KEY), key, ra.content)  # signed with WORLDGEN_REDIS_MAC_KEY
+    zstd = zstandard.ZstdCompressor(level=3).compress(ra.content)
+    assert r.get(key) == tagged(derive_mac_key(MAC_KEY), key, zstd, "zstd")  # signed with WORLDGEN_REDIS_MAC_KEY
     # a forger who knows the format and the key, but not the secret: the unkeyed checksum
     r.set(key, tagged(b"", key, world.chunk_mesh(13, 2, 3)))
     rb = httpx.get(b.url + MESH.format(x=12, y=2, z=3), headers=identity, timeout=30)
@@ -563,7 +587,7 @@ def test_a_password_protected_redis_works_with_the_password_and_a_wrong_one_cost
     with start_server(**base, redis_password_file=str(secret)) as a:
         ra = httpx.get(a.url + path, headers=identity, timeout=30)
         assert ra.status_code == 200 and ra.content == world.chunk_mesh(6, 2, -6)
-        assert _metric(a, "worldgen_shared_cache_stores_total") == 1
+        _stored(a, 1)
         assert _metric(a, 'worldgen_shared_cache_errors_total{op="get"}') == 0
     with start_server(**base, redis_password=locked_redis.password) as b:
         rb = httpx.get(b.url + path, headers=identity, timeout=30)

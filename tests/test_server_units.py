@@ -175,8 +175,7 @@ def test_a_compressed_variant_holds_no_more_memory_than_its_size(encoding: str) 
 
     if sys.flags.dev_mode or os.environ.get("PYTHONMALLOC"):
         pytest.skip("a debug allocator puts the object elsewhere in its malloc block")
-    from server.core.service import ChunkService
-    from server.metrics import Metrics
+    from server.codings import compress
 
     libc = ctypes.CDLL("libc.so.6")
     libc.malloc_usable_size.restype = ctypes.c_size_t
@@ -184,8 +183,7 @@ def test_a_compressed_variant_holds_no_more_memory_than_its_size(encoding: str) 
     rnd = random.Random(7)
     # A mesh-like body: compressible, but to well over pymalloc's 512-byte limit (so malloc holds it).
     data = bytes(rnd.choice(b"\x00\x01\x02\x03\x10\x20\x40\x80") for _ in range(200_000))
-    service = ChunkService(None, ResponseCache(1 << 20), Metrics())  # type: ignore[arg-type]
-    out = service._compress(data, encoding)  # type: ignore[arg-type]
+    out = compress(data, encoding, 3)  # type: ignore[arg-type]
     assert 4096 < len(out) < len(data) / 2
     held = libc.malloc_usable_size(id(out))  # a bytes object is one malloc block, header included
     assert held < len(out) + 4096, f"{held} bytes held for a {len(out)}-byte variant"

@@ -113,16 +113,17 @@ async def _answer(service: ChunkService, metrics: Metrics, scope: Scope, receive
         if refusal is not None:
             return await _send(failure_response(refusal, metrics), scope, receive, send)
         if request.kind == "mesh":
-            build = service.mesh(request.seed, request.coord, request.options, etag=etag)
+            build = service.mesh(request.seed, request.coord, request.options, etag=etag, encoding=wanted)
         else:
-            build = service.voxels(request.seed, request.coord, request.padding, etag=etag)
+            build = service.voxels(request.seed, request.coord, request.padding, etag=etag, encoding=wanted)
         try:
             body = await _unless_client_leaves(build, receive)
         except (ServiceUnavailable, WorldgenError, BuildFailed) as exc:
             return await _send(failure_response(exc, metrics), scope, receive, send)
         if body is None:
             return 499  # the client left (nginx's code for it): its build was withdrawn, nothing sent
-    encoding, data = await service.variant(body, wanted)  # identity if the coding would not shrink it
+    # made by a cold build in the worker; identity if the coding would not shrink it
+    encoding, data = await service.variant(body, wanted)
     headers = list(variant_headers(variant_etag(etag, encoding), encoding))
     headers.append((b"content-length", b"%d" % len(data)))
     headers.append((b"content-type", request.media_type.encode()))

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+
+from server.codings import Encoding
 
 __all__ = ["Body", "Encoding", "variant_etag"]
-
-Encoding = Literal["identity", "gzip", "zstd"]
 
 
 @dataclass(frozen=True)

@@ -5,8 +5,10 @@
     route -> ChunkService.mesh/voxels -> ResponseCache (hit: done)
                                       -> SharedCache (Redis, optional; hit: into ResponseCache, done)
                                       -> WorkerPool.run (single-flight, bounded queue, timeout)
-                                         -> worker process: fill -> mesh -> encode -> bytes
-                                      -> ResponseCache.put, SharedCache.put
+                                         -> worker process: fill -> mesh -> encode -> compress
+                                      -> ResponseCache.put, SharedCache.put (queued, not awaited)
+          -> ChunkService.variant     -> the body in the request's content coding (made by the
+                                         build; else by a pool job, or identity)
 
 Exceptions a caller must expect (all map to HTTP responses in :mod:`server.errors`)::
 
@@ -32,13 +34,12 @@ from __future__ import annotations
 
 import asyncio
 import collections
-import gzip
 import hashlib
-import threading
 import time
 from typing import TYPE_CHECKING, Any
 
-from server.core.body import Body, Encoding
+from server.codings import Encoding, Plan, Variants, compress_plan
+from server.core.body import Body
 from server.errors import BuildTimeout, Overloaded, ServiceUnavailable, WorkerCrashed
 from server.pool import worker
 
@@ -50,7 +51,11 @@ if TYPE_CHECKING:
     from worldgen.coords import ChunkCoord
     from worldgen.options import MeshOptions
 
-__all__ = ["BuildTimeout", "ChunkService", "Overloaded", "ServiceUnavailable", "WorkerCrashed"]
+__all__ = ["INLINE_BYTES", "BuildTimeout", "ChunkService", "Overloaded", "ServiceUnavailable", "WorkerCrashed"]
+
+INLINE_BYTES = 4096
+"""Bodies up to this size are compressed on the event loop (microseconds: a pool job's round trip
+costs more); larger ones in the pool."""
 
 
 def _versions() -> tuple[int, int]:
@@ -77,10 +82,8 @@ class ChunkService:
         self._shared = shared
         self._cache = cache
         self._metrics = metrics
-        self._gzip_level = gzip_level
-        self._zstd_level = zstd_level
+        self._levels: dict[Encoding, int] = {"gzip": gzip_level, "zstd": zstd_level}
         self._versions = _versions()
-        self._local = threading.local()
         self._maps: dict[str, asyncio.Future[Body]] = {}
         self._map_seconds = 5.0
         """Recent map build times (moving average, wall clock): the maps' Retry-After."""
@@ -105,21 +108,33 @@ class ChunkService:
         return self._etag("map", seed, x0, z0, width, height, scale)
 
     # -- bodies -------------------------------------------------------------------------------
-    async def mesh(self, seed: int, coord: ChunkCoord, opts: MeshOptions, *, etag: str | None = None) -> Body:
+    async def mesh(
+        self,
+        seed: int,
+        coord: ChunkCoord,
+        opts: MeshOptions,
+        *,
+        etag: str | None = None,
+        encoding: Encoding = "identity",
+    ) -> Body:
         """The encoded mesh (wire format), byte-identical to ``World(seed).chunk_mesh(...)``
-        (``etag``: its :meth:`mesh_etag`, if the caller has it already)."""
+        (``etag``: its :meth:`mesh_etag`, if the caller has it already). A cold build makes the
+        variant in ``encoding`` too (the coding the caller will ask :meth:`variant` for), in the
+        worker."""
         etag = etag or self.mesh_etag(seed, coord, opts)
-        return await self._get("mesh", etag, worker.build_mesh, seed, tuple(coord), opts)
+        return await self._get("mesh", etag, encoding, worker.build_mesh, seed, tuple(coord), opts)
 
-    async def voxels(self, seed: int, coord: ChunkCoord, padding: int, *, etag: str | None = None) -> Body:
-        """The encoded block ids of a chunk (``padding`` 0: 32^3, 1: 34^3)."""
+    async def voxels(
+        self, seed: int, coord: ChunkCoord, padding: int, *, etag: str | None = None, encoding: Encoding = "identity"
+    ) -> Body:
+        """The encoded block ids of a chunk (``padding`` 0: 32^3, 1: 34^3); ``encoding`` as for :meth:`mesh`."""
         etag = etag or self.voxels_etag(seed, coord, padding)
-        return await self._get("voxels", etag, worker.build_voxels, seed, tuple(coord), padding)
+        return await self._get("voxels", etag, encoding, worker.build_voxels, seed, tuple(coord), padding)
 
     async def column(self, seed: int, x: int, z: int) -> Body:
         """The JSON description of one column (biome, height, climate)."""
         etag = self.column_etag(seed, x, z)
-        return await self._get("column", etag, worker.build_column, seed, x, z)
+        return await self._get("column", etag, "identity", worker.build_column, seed, x, z)
 
     async def map_png(
         self, seed: int, x0: int, z0: int, width: int, height: int, scale: int, *, max_builds: int | None = None
@@ -164,7 +179,7 @@ class ChunkService:
         if self._shared is not None:
             shared = await self._shared.get(etag)
             if shared is not None:
-                body = Body(shared, etag)
+                body = Body(shared[0], etag)
                 self._cache.put(body)
                 return body
         t0 = time.monotonic()
@@ -199,7 +214,7 @@ class ChunkService:
         body = Body(data, etag)
         self._cache.put(body)
         if self._shared is not None:
-            await self._shared.put(etag, data)
+            self._shared.put(etag, data, None)  # a PNG: never content-coded
         return body
 
     def refusal(self, etag: str) -> Overloaded | None:
@@ -216,7 +231,7 @@ class ChunkService:
             self._metrics.child(self._metrics.cache_hits, kind).inc()
         return body
 
-    async def _get(self, kind: str, etag: str, fn: Any, *args: Any) -> Body:
+    async def _get(self, kind: str, etag: str, encoding: Encoding, fn: Any, *args: Any) -> Body:
         body = self.cached(kind, etag)
         if body is not None:
             return body
@@ -224,49 +239,69 @@ class ChunkService:
         if self._shared is not None:  # second level, shared by replicas (None when Redis fails)
             shared = await self._shared.get(etag)
             if shared is not None:
-                body = Body(shared, etag)
-                self._cache.put(body)
+                data, variants = shared
+                body = Body(data, etag)
+                self._keep(body, variants)
                 return body
-        return await self._built(etag, self._pool.submit(etag, fn, *args))
+        return await self._built(etag, self._pool.submit(etag, fn, *args, self._plan(encoding)))
+
+    def _plan(self, encoding: Encoding) -> Plan:
+        """The codings a cold build makes beside its payload: the one its request will send, and
+        the one the shared cache keeps (zstd)."""
+        wanted: list[Encoding] = [encoding] if encoding != "identity" else []
+        if self._shared is not None and "zstd" not in wanted:
+            wanted.append("zstd")
+        return tuple((enc, self._levels[enc]) for enc in wanted)
 
     async def _built(self, etag: str, job: Job) -> Body:
-        data, timings = await self._pool.wait(job)
+        data, variants, timings = await self._pool.wait(job)
+        self._observe(timings)
+        body = Body(data, etag)
+        self._keep(body, variants)
+        if self._shared is not None:
+            self._shared.put(etag, data, dict(variants).get("zstd"))
+        return body
+
+    def _observe(self, timings: tuple[tuple[str, float], ...]) -> None:
         for stage, seconds in timings:
             self._metrics.child(self._metrics.build_seconds, stage).observe(seconds)
-        body = Body(data, etag)
+
+    def _keep(self, body: Body, variants: Variants) -> None:
         self._cache.put(body)
-        if self._shared is not None:
-            await self._shared.put(etag, data)
-        return body
+        for encoding, coded in variants:
+            self._cache.put_variant(body.etag, encoding, coded)
 
     async def variant(self, body: Body, encoding: Encoding) -> tuple[Encoding, bytes]:
         """``body`` in a content coding, as (the coding used, bytes): identity if that coding would
-        not make it smaller. Each variant is computed once (off the loop) and cached; one not used
-        is cached as ``b""`` (a coded body is never empty)."""
+        not make it smaller. Each variant is made once and cached (one not used as ``b""``): a cold
+        build's by the build itself (see :meth:`mesh`), another's by a pool job, or right here for
+        a body of a few KB (microseconds). Identity is sent, and nothing cached, while the pool
+        cannot take the job (warming up, or its queue full): the server may always pick identity."""
         if encoding == "identity":
             return "identity", body.data
         data = self._cache.get_variant(body.etag, encoding)
         if data is None:
-            data = await asyncio.to_thread(self._compress, body.data, encoding)
-            if len(data) >= len(body.data):
-                data = b""
+            plan = ((encoding, self._levels[encoding]),)
+            if len(body.data) <= INLINE_BYTES:
+                data = compress_plan(body.data, plan)[0][1]
+            else:
+                data = await self._compressed(body, plan)
+                if data is None:
+                    return "identity", body.data
             self._cache.put_variant(body.etag, encoding, data)
         return (encoding, data) if data else ("identity", body.data)
 
-    def _compress(self, data: bytes, encoding: Encoding) -> bytes:
-        if encoding == "gzip":
-            return gzip.compress(data, compresslevel=self._gzip_level, mtime=0)
-        compressor = getattr(self._local, "zstd", None)
-        if compressor is None:  # one per compression thread: a new one allocates its context (MBs)
-            import zstandard
-
-            compressor = self._local.zstd = zstandard.ZstdCompressor(level=self._zstd_level)
-        out = compressor.compress(data)
-        # zstandard allocates its output for the worst case (about the input's size) and only marks
-        # it shorter: kept as is, a 30 KB variant of a 200 KB mesh would hold ~200 KB while the
-        # cache counts 30 KB. A copy of the exact size (~3 us, in the compression thread) keeps the
-        # cache's byte budget true (tests/test_server_units.py checks malloc_usable_size).
-        return bytes(memoryview(out))
+    async def _compressed(self, body: Body, plan: Plan) -> bytes | None:
+        """The one variant of ``plan`` made by a pool job, or None when the pool cannot take it now."""
+        if not self._pool.ready or self._pool.full():
+            return None
+        try:
+            _, variants, timings = await self._pool.run(("compress", body.etag, plan), worker.compress, body.data, plan)
+        except ServiceUnavailable:  # timed out or crashed: identity serves this request as well
+            return None
+        self._observe(timings)
+        data: bytes = variants[0][1]
+        return data
 
     # -- state --------------------------------------------------------------------------------
     @property

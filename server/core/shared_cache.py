@@ -1,45 +1,60 @@
 """SharedCache: an optional Redis layer under the in-process :class:`~server.cache.ResponseCache`.
 
 Replicas of the service are stateless; generation is deterministic, so a chunk built by one replica
-is valid for all of them. With ``WORLDGEN_REDIS_URL`` set, the identity bytes of every body are
-stored in Redis under ``worldgen:<ETag>`` (the ETag holds the generator and format versions, so a
-new version never reads old bodies) with a TTL, and a miss in the process cache asks Redis before
-building::
+is valid for all of them. With ``WORLDGEN_REDIS_URL`` set, every body is stored in Redis under
+``worldgen:mac2:<ETag>`` (the ETag holds the generator and format versions, so a new version never
+reads old bodies) with a TTL, and a miss in the process cache asks Redis before building::
 
     ChunkService._get -> ResponseCache (memory)  hit -> done
                       -> SharedCache.get (Redis) hit -> into memory -> done
-                      -> WorkerPool.run (build)  -> into memory -> SharedCache.put
+                      -> WorkerPool (build + zstd, in a worker) -> into memory
+                                                 -> SharedCache.put (queued; the request goes on)
+
+Cheap on the event loop, which every request shares: the look-ups made in one turn of the loop go
+to Redis as one ``MGET`` (one round trip for all of them); stores are queued and written as one
+pipeline of ``SET`` commands while the request is already answered; Redis keeps a body's zstd variant
+(made by the worker that built it) rather than its identity bytes where that is smaller, so a
+replica tags and sends a quarter of the bytes, and a hit for a zstd client needs no compression
+(identity is decompressed from it, ~1.5 GB/s). hiredis (the ``redis`` extra) parses the replies.
 
 Redis is an optimisation, never a dependency: every call is bounded by a short timeout (default
 100 ms, no retries), any failure is counted and treated as a miss, and a circuit breaker skips Redis
 entirely after ``failure_threshold`` consecutive failures for ``cooldown`` seconds, then lets one
 probe through (half-open) and closes again on success. While Redis is slow or down every request
-is still served by building the chunk, and ``worldgen_shared_cache_degraded_total`` says so.
+is still served by building the chunk, and ``worldgen_shared_cache_degraded_total`` says so. A call
+is one round trip (an MGET of many look-ups, a pipeline of many stores). Stores beyond
+``max_queued_bytes`` waiting are dropped (``..._store_dropped_total``): a slow Redis never holds
+the replica's memory.
 
 Metrics (:class:`SharedCacheMetrics`, on the app's registry): ``worldgen_shared_cache_hits_total``,
 ``..._misses_total``, ``..._errors_total{op}``, ``..._skipped_total{op}`` (breaker open), ``..._stores_total``,
-``..._too_large_total``, ``..._degraded_total``, ``..._breaker_state`` (0 closed, 1 open,
-2 half-open), ``..._breaker_trips_total``, ``..._rejected_total{reason}`` and ``..._seconds{op}``.
+``..._too_large_total``, ``..._store_dropped_total``, ``..._degraded_total``, ``..._breaker_state``
+(0 closed, 1 open, 2 half-open), ``..._breaker_trips_total``, ``..._rejected_total{reason}``,
+``..._round_trips_total{op}`` and ``..._seconds{op}`` (per round trip).
 
 Integrity: Redis is shared, so a replica never trusts what it reads there. Every value is
-``MAGIC || tag || body`` where ``tag`` is a keyed BLAKE2b-256 MAC over the Redis key (length-prefixed)
-and the body, with a key the replicas share (``WORLDGEN_REDIS_MAC_KEY`` / ``..._FILE``). A value
-whose tag does not verify (``reason="mac"``: written by someone without the key, or under another
-key) or that has no tag (``reason="untagged"``: a stray or foreign write) is a miss: counted in
-``worldgen_shared_cache_rejected_total{reason}`` (and in ``..._misses_total``), logged as one
-WARNING with the key at most every ``warn_interval`` seconds (a poisoned Redis cannot flood the
-log), and the chunk is built and its right value stored over the bad one. Tagged values live under
-their own prefix (``worldgen:mac1:``), so replicas of an older version (untagged bodies under
-``worldgen:``) and newer ones never read each other's values during a rolling update. Without a
-MAC key (``mac_key=None``, only for embedding and tests: the settings refuse a Redis URL without
-one) the tag is an unkeyed BLAKE2b checksum bound to the key: it catches corruption and stray
-writes, not forgery, and a WARNING says so at start.
+``MAGIC || tag || coding || body`` where ``coding`` is one byte (``i`` identity, ``z`` zstd) and
+``tag`` is a keyed BLAKE2b-256 MAC over the Redis key (length-prefixed), the coding and the body,
+with a key the replicas share (``WORLDGEN_REDIS_MAC_KEY`` / ``..._FILE``). A value whose tag does
+not verify (``reason="mac"``: written by someone without the key, or under another key) or that
+has no tag (``reason="untagged"``: a stray or foreign write, or an older replica's format) is a
+miss: counted in ``worldgen_shared_cache_rejected_total{reason}`` (and in ``..._misses_total``),
+logged as one WARNING with the key at most every ``warn_interval`` seconds (a poisoned Redis cannot
+flood the log), and the chunk is built and its right value stored over the bad one. Each value
+format lives under its own prefix (``worldgen:mac2:``; ``worldgen:mac1:`` held identity bodies
+without the coding byte; ``worldgen:`` untagged ones), so replicas of other versions never read
+each other's values during a rolling update. Without a MAC key (``mac_key=None``, only for
+embedding and tests: the settings refuse a Redis URL without one) the tag is an unkeyed BLAKE2b
+checksum bound to the key: it catches corruption and stray writes, not forgery, and a WARNING says
+so at start.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import enum
+import functools
 import hashlib
 import hmac
 import logging
@@ -49,16 +64,20 @@ from typing import Any, TypeVar
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
+from server.codings import Encoding, Variants
+
 __all__ = ["BreakerState", "CircuitBreaker", "SharedCache", "SharedCacheMetrics", "derive_mac_key", "tagged"]
 
 log = logging.getLogger("server.shared_cache")
 
 T = TypeVar("T")
 
-# A tagged value: MAGIC, then the 32-byte tag, then the body (docs/deploy.md, "Integrity").
-MAGIC = b"wgm1"
+# A tagged value: MAGIC, the 32-byte tag, the body's coding (one byte: identity or zstd), then the
+# body (docs/deploy.md, "Integrity").
+MAGIC = b"wgm2"
 TAG_BYTES = 32
-_HEADER = len(MAGIC) + TAG_BYTES
+_IDENTITY, _ZSTD = b"i", b"z"
+_HEADER = len(MAGIC) + TAG_BYTES + 1
 _PERSON = b"worldgen-cache"  # BLAKE2b personalisation: these tags are for nothing else
 REJECT_REASONS = ("untagged", "mac")
 
@@ -156,6 +175,17 @@ class SharedCacheMetrics:
         )
         for reason in REJECT_REASONS:
             self.rejected.labels(reason)  # exported at 0 from the start
+        self.round_trips = Counter(
+            f"{p}_round_trips",
+            "Redis round trips (one MGET per event-loop turn of look-ups, one pipeline per batch of stores)",
+            ["op"],
+            registry=r,
+        )
+        self.dropped = Counter(
+            f"{p}_store_dropped",
+            "Bodies not queued for Redis because the store queue was full (Redis slower than the builds)",
+            registry=r,
+        )
         self.seconds = Histogram(
             f"{p}_seconds", "Shared cache call latency (successful calls)", ["op"], buckets=_BUCKETS, registry=r
         )
@@ -167,19 +197,26 @@ def derive_mac_key(secret: bytes | str) -> bytes:
     return hashlib.blake2b(raw, digest_size=32, person=b"worldgen-mackey").digest()
 
 
-def _tag(mac_key: bytes, key: str, body: bytes | memoryview) -> bytes:
+def _tag(mac_key: bytes, key: str, coding: bytes | memoryview, body: bytes | memoryview) -> bytes:
     name = key.encode()
     h = hashlib.blake2b(key=mac_key, digest_size=TAG_BYTES, person=_PERSON)
     h.update(len(name).to_bytes(4, "big"))
     h.update(name)
+    h.update(coding)
     h.update(body)
     return h.digest()
 
 
-def tagged(mac_key: bytes, key: str, body: bytes) -> bytes:
-    """The value stored in Redis for ``body`` under the Redis key ``key`` (``mac_key`` from
-    :func:`derive_mac_key`, or ``b""`` for the unkeyed checksum)."""
-    return MAGIC + _tag(mac_key, key, body) + body
+def _tagged(mac_key: bytes, key: str, coding: bytes, body: bytes) -> bytes:
+    return b"".join((MAGIC, _tag(mac_key, key, coding, body), coding, body))
+
+
+def tagged(mac_key: bytes, key: str, body: bytes, coding: Encoding = "identity") -> bytes:
+    """The value stored in Redis for ``body`` (in ``coding``: identity or zstd) under the Redis key
+    ``key`` (``mac_key`` from :func:`derive_mac_key`, or ``b""`` for the unkeyed checksum)."""
+    if coding not in ("identity", "zstd"):
+        raise ValueError(f"Redis holds identity or zstd bodies, not {coding!r}")
+    return _tagged(mac_key, key, _ZSTD if coding == "zstd" else _IDENTITY, body)
 
 
 class SharedCache:
@@ -195,7 +232,8 @@ class SharedCache:
         timeout: float = 0.1,
         failure_threshold: int = 5,
         cooldown: float = 10.0,
-        prefix: str = "worldgen:mac1:",
+        prefix: str = "worldgen:mac2:",
+        max_queued_bytes: int = 64 * 1024 * 1024,
         metrics: SharedCacheMetrics | None = None,
         client: Any = None,
         mac_key: bytes | str | None = None,
@@ -244,7 +282,16 @@ class SharedCache:
                 max_connections=64,
             )
         self._client = client
-        self._storing: set[str] = set()
+        self.max_queued_bytes = max_queued_bytes
+        self._lookups: dict[str, asyncio.Future[tuple[bool, bytes | None]]] = {}
+        self._lookup_task: asyncio.Task[None] | None = None
+        self._stores: dict[str, tuple[bytes, asyncio.Future[bool]]] = {}
+        """Values queued for the next pipeline, by Redis key."""
+        self._writing: dict[str, tuple[bytes, asyncio.Future[bool]]] = {}
+        """Values of the pipeline being written."""
+        self._queued_bytes = 0
+        self._store_task: asyncio.Task[None] | None = None
+        self._zstd: Any = None
 
     def key(self, etag: str) -> str:
         return self.prefix + etag
@@ -277,27 +324,67 @@ class SharedCache:
             return False, None
         self.breaker.success()
         self.metrics.seconds.labels(op).observe(time.perf_counter() - start)
+        self.metrics.round_trips.labels(op).inc()
         return True, result
 
-    async def get(self, etag: str) -> bytes | None:
-        """The body stored under ``etag``, or None (absent, Redis failed, or breaker open)."""
+    # -- look-ups: one MGET for every look-up of one event-loop turn ------------------------------
+    async def get(self, etag: str) -> tuple[bytes, Variants] | None:
+        """The body stored under ``etag`` and its variants, as (identity bytes, variants), or None
+        (absent, refused, Redis failed, or breaker open). The look-ups made in one turn of the
+        event loop share one round trip (MGET)."""
         key = self.key(etag)
-        ok, value = await self._call("get", lambda: self._client.get(key))
+        found = self._lookups.get(key)
+        if found is None:
+            loop = asyncio.get_running_loop()
+            found = self._lookups[key] = loop.create_future()
+            if self._lookup_task is None:  # runs after the look-ups made in this turn have queued up
+                self._lookup_task = loop.create_task(self._lookup())
+        ok, value = await asyncio.shield(found)
         if not ok:
             self.metrics.degraded.inc()
             return None
         if value is None:
             self.metrics.misses.inc()
             return None
+        return self._open(key, value)
+
+    async def _lookup(self) -> None:
+        try:
+            while self._lookups:
+                batch, self._lookups = self._lookups, {}
+                keys = list(batch)
+                ok, values = await self._call("get", functools.partial(self._client.mget, keys))
+                for key, found in zip(keys, values if ok and values is not None else [None] * len(keys), strict=True):
+                    if not batch[key].done():
+                        batch[key].set_result((ok, found))
+        finally:
+            self._lookup_task = None
+            for found in self._lookups.values():  # cancelled (shutdown): the rest are misses
+                if not found.done():
+                    found.set_result((False, None))
+
+    def _open(self, key: str, value: bytes) -> tuple[bytes, Variants] | None:
+        """The body of a value read from Redis, or None (a miss) if it does not verify."""
         view = memoryview(value)
         if len(view) < _HEADER or view[: len(MAGIC)] != MAGIC:
             self._reject(key, "untagged")
             return None
-        if not hmac.compare_digest(view[len(MAGIC) : _HEADER], _tag(self._mac_key, key, view[_HEADER:])):
+        coding, payload = view[_HEADER - 1 : _HEADER], view[_HEADER:]
+        if not hmac.compare_digest(view[len(MAGIC) : _HEADER - 1], _tag(self._mac_key, key, coding, payload)):
             self._reject(key, "mac")
             return None
         self.metrics.hits.inc()
-        return bytes(view[_HEADER:])
+        if coding == _ZSTD:
+            zstd = bytes(payload)
+            return self._decompressor().decompress(zstd), (("zstd", zstd),)
+        return bytes(payload), ()
+
+    def _decompressor(self) -> Any:
+        if self._zstd is None:
+            import zstandard
+
+            self._zstd = zstandard.ZstdDecompressor()
+        return self._zstd
 
     def _reject(self, key: str, reason: str) -> None:
         """A value that failed verification: a miss, counted, and a warning at most every warn_interval."""
@@ -317,29 +404,75 @@ class SharedCache:
             more,
         )
 
-    async def put(self, etag: str, data: bytes) -> bool:
-        """Store ``data`` under ``etag`` with the TTL; False if too large, already being stored, or failed."""
+    # -- stores: queued, written in pipelines off the request's path --------------------------
+    def put(self, etag: str, data: bytes, zstd: bytes | None = None) -> asyncio.Future[bool] | None:
+        """Queue ``etag``'s body for Redis (with the TTL) and return at once: the stores queued
+        meanwhile go out in one pipeline. Redis keeps ``zstd`` (the body's zstd variant, ``b""``
+        or None: there is none smaller) in its place when there is one, a quarter of the bytes to
+        send and to tag. Returns a future of whether the store succeeded, or None when it is not
+        made (too large, already queued, or the queue holds ``max_queued_bytes``)."""
         if len(data) > self.max_body_bytes:
             self.metrics.too_large.inc()
-            return False
-        if etag in self._storing:
-            return False
-        self._storing.add(etag)
+            return None
         key = self.key(etag)
-        value = tagged(self._mac_key, key, data)
+        if key in self._stores or key in self._writing:
+            return None
+        coding, payload = (_ZSTD, zstd) if zstd else (_IDENTITY, data)
+        if self._queued_bytes + len(payload) > self.max_queued_bytes:
+            self.metrics.dropped.inc()
+            return None
+        value = _tagged(self._mac_key, key, coding, payload)
+        loop = asyncio.get_running_loop()
+        done: asyncio.Future[bool] = loop.create_future()
+        self._stores[key] = (value, done)
+        self._queued_bytes += len(payload)
+        if self._store_task is None:
+            self._store_task = loop.create_task(self._store())
+        return done
+
+    async def store(self, etag: str, data: bytes, zstd: bytes | None = None) -> bool:
+        """:meth:`put` and wait for it: True once Redis holds the value (for tests and tools)."""
+        done = self.put(etag, data, zstd)
+        return False if done is None else await done
+
+    async def _store(self) -> None:
         try:
-            ok, _ = await self._call("set", lambda: self._client.set(key, value, ex=self.ttl))
+            while self._stores:
+                self._writing, self._stores = self._stores, {}
+                ok, _ = await self._call("set", self._pipeline)
+                for value, done in self._writing.values():
+                    self._queued_bytes -= len(value) - _HEADER
+                    if not done.done():
+                        done.set_result(bool(ok))
+                if ok:
+                    self.metrics.stores.inc(len(self._writing))
+                self._writing = {}
         finally:
-            self._storing.discard(etag)
-        if ok:
-            self.metrics.stores.inc()
-        return ok
+            self._store_task = None
+            for _, done in (*self._writing.values(), *self._stores.values()):
+                if not done.done():
+                    done.set_result(False)
+            self._writing, self._stores, self._queued_bytes = {}, {}, 0
+
+    async def _pipeline(self) -> Any:
+        async with self._client.pipeline(transaction=False) as pipe:
+            for key, (value, _) in self._writing.items():
+                pipe.set(key, value, ex=self.ttl)
+            return await pipe.execute()
+
+    async def drain(self, timeout: float = 1.0) -> None:
+        """Wait (at most ``timeout`` s) for the queued stores to be written (at shutdown)."""
+        task = self._store_task
+        if task is not None:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(asyncio.shield(task), timeout)
 
     async def ping(self) -> bool:
         ok, _ = await self._call("ping", self._client.ping)
         return ok
 
     async def close(self) -> None:
+        await self.drain()
         try:
             await self._client.aclose()
         except Exception:  # closing a broken connection must not fail the shutdown

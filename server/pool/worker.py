@@ -10,7 +10,9 @@ this VM; parallelism comes from the processes), compiles or loads every kernel w
     worker -> parent   (job_id, True, result)          result = (bytes, stage timings)
                        (job_id, False, RemoteError)
 
-Each chunk job builds the whole chunk (fill -> mesh -> encode) and returns only bytes and timings.
+Each chunk job builds the whole chunk (fill -> mesh -> encode -> the content codings it was asked
+for) and returns only bytes and timings: the payload, its coded variants (compressed here, where
+the CPU is, not on the server's event loop) and the time of each stage.
 Exceptions never cross the process boundary as themselves: any error comes back as a
 :class:`RemoteError` (always picklable) that the pool turns back into the library's exception type.
 """
@@ -25,6 +27,8 @@ import struct
 import time
 from typing import TYPE_CHECKING, Any
 
+from server.codings import Plan, Variants, compress_plan
+
 # worldgen (numba) is imported inside the functions: a worker must set NUMBA_NUM_THREADS first.
 if TYPE_CHECKING:
     from multiprocessing.connection import Connection
@@ -33,6 +37,7 @@ if TYPE_CHECKING:
     from worldgen.options import MeshOptions
 
 __all__ = [
+    "Built",
     "Channel",
     "RemoteError",
     "Result",
@@ -41,12 +46,17 @@ __all__ = [
     "build_map_band",
     "build_mesh",
     "build_voxels",
+    "compress",
     "encode_map",
     "serve",
 ]
 
 Timings = tuple[tuple[str, float], ...]
 Result = tuple[bytes, Timings]
+"""What a column or map job returns: the body and its stage timings."""
+Built = tuple[bytes, Variants, Timings]
+"""What a chunk job returns: the identity payload, its coded variants (as the job's plan asked,
+``b""`` for one that would not be smaller) and the stage timings."""
 
 _warmed = False
 _build_delay = 0.0
@@ -131,10 +141,11 @@ def _warm_jobs() -> None:
     """Run every job path once (the wire encoders' kernels too), so no request pays a JIT."""
     from worldgen.options import LAYOUTS, PADDINGS, MeshOptions
 
+    plan: Plan = (("zstd", 3), ("gzip", 1))
     for layout in LAYOUTS:
-        build_mesh(0, (0, 0, 0), MeshOptions(layout=layout))
+        build_mesh(0, (0, 0, 0), MeshOptions(layout=layout), plan)
     for padding in PADDINGS:
-        build_voxels(0, (0, 0, 0), padding)
+        build_voxels(0, (0, 0, 0), padding, plan)
     encode_map(2, 2, build_map_band(0, 0, 0, 2, 2, 1, 1, 1)[0] * 2)
 
 
@@ -160,30 +171,48 @@ def _guarded(fn: Any) -> Any:
 
 
 @_guarded
-def build_mesh(seed: int, coord: tuple[int, int, int], options: MeshOptions) -> Result:
-    """The chunk's mesh payload (fill -> mesh -> encode), with each stage's time."""
+def build_mesh(seed: int, coord: tuple[int, int, int], options: MeshOptions, plan: Plan = ()) -> Built:
+    """The chunk's mesh payload (fill -> mesh -> encode) and its variants in the codings of
+    ``plan``, with each stage's time."""
     from worldgen import pipeline
 
     timings: list[tuple[str, float]] = []
     data = pipeline.mesh_payload(_world(seed), coord, options, timings=lambda *stage: timings.append(stage))
-    return data, tuple(timings)
+    return data, *_compressed(data, plan, timings)
 
 
 @_guarded
-def build_voxels(seed: int, coord: tuple[int, int, int], padding: int) -> Result:
+def build_voxels(seed: int, coord: tuple[int, int, int], padding: int, plan: Plan = ()) -> Built:
     from worldgen import pipeline
 
     timings: list[tuple[str, float]] = []
     data = pipeline.voxels_payload(_world(seed), coord, padding, timings=lambda *stage: timings.append(stage))
-    return data, tuple(timings)
+    return data, *_compressed(data, plan, timings)
 
 
 @_guarded
-def build_column(seed: int, x: int, z: int) -> Result:
+def compress(data: bytes, plan: Plan) -> Built:
+    """The variants of a body built earlier (a cached body asked for in another coding); the
+    payload itself is not sent back (``b""``)."""
+    return b"", *_compressed(data, plan, [])
+
+
+def _compressed(data: bytes, plan: Plan, timings: list[tuple[str, float]]) -> tuple[Variants, Timings]:
+    if plan:
+        t0 = time.perf_counter()
+        variants = compress_plan(data, plan)
+        timings.append(("compress", time.perf_counter() - t0))
+    else:
+        variants = ()
+    return variants, tuple(timings)
+
+
+@_guarded
+def build_column(seed: int, x: int, z: int, plan: Plan = ()) -> Built:
     t0 = time.perf_counter()
     info = _world(seed).column(x, z).as_dict()
     data = json.dumps(info, separators=(",", ":"), sort_keys=True).encode()
-    return data, (("column", time.perf_counter() - t0),)
+    return data, *_compressed(data, plan, [("column", time.perf_counter() - t0)])
 
 
 @_guarded

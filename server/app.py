@@ -158,6 +158,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.metrics = metrics
     app.state.blocks_json = meta.blocks_json()
+    meta.texture_atlas()  # drawn once at start (~30 ms), not on the event loop of the first request
     install_error_handlers(app)
     app.include_router(chunks.router)
     app.include_router(_add_head_routes(meta.router))

@@ -150,7 +150,8 @@ def test_accept_encoding_negotiation(server: RunningServer, client: httpx.Client
 
 def test_blocks_info_columns_map(server: RunningServer, client: httpx.Client, world: World) -> None:  # noqa: F811
     blocks = client.get(f"{server.url}/v1/blocks").json()
-    assert blocks[0] == {"id": 0, "name": "air", "color": [0, 0, 0], "render_class": "air"}
+    assert blocks[0] == {"id": 0, "name": "air", "color": [0, 0, 0], "render_class": "air", "tiles": None}
+    assert blocks[3]["tiles"] == {"top": 2, "side": 3, "bottom": 1}  # grass: grass top, grass side, dirt
     assert [b["id"] for b in blocks] == list(range(len(blocks)))
 
     info = client.get(f"{server.url}/v1/info").json()

@@ -1,14 +1,16 @@
-"""Everything that is not a chunk payload: registry, info, columns, map, health, metrics."""
+"""Everything that is not a chunk payload: registry, textures, info, columns, map, health, metrics."""
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
 import re
+from dataclasses import dataclass
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Path, Request
+from fastapi import APIRouter, Depends, Path, Query, Request
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from starlette.responses import JSONResponse, Response
 
@@ -17,7 +19,8 @@ from server.errors import ErrorBody
 from server.routes.deps import Chunks, Seed, SettingsDep, plain_path_integers
 from server.settings import Settings
 from server.streaming.window import ClientLimiter
-from worldgen.blocks import BLOCKS
+from worldgen import textures
+from worldgen.blocks import BLOCKS, FACE_SLOTS
 from worldgen.coords import (
     CHUNK_SIZE,
     CHUNK_X_RANGE,
@@ -35,7 +38,15 @@ from worldgen.seeds import MAX_SEED_TEXT
 from worldgen.version import GENERATOR_VERSION
 from worldgen.wire import FORMAT_VERSION
 
-__all__ = ["blocks_json", "describe_map_limits", "map_parameters", "map_region_limits", "router"]
+__all__ = [
+    "TextureAtlas",
+    "blocks_json",
+    "describe_map_limits",
+    "map_parameters",
+    "map_region_limits",
+    "router",
+    "texture_atlas",
+]
 
 router = APIRouter()
 
@@ -50,26 +61,116 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
     503: {"model": ErrorBody, "description": "Overloaded or timed out; see Retry-After"},
 }
 _SHORT_CACHE = "public, max-age=3600"
+_IMMUTABLE = "public, max-age=31536000, immutable"
+_TEXTURES_PNG = "/v1/textures.png"
 
 
 def blocks_json() -> bytes:
+    # A list, as it always was (the viewer and voxel_client iterate it); "tiles" is a new key.
     return json.dumps(
         [
-            {"id": b.id, "name": b.name, "color": list(b.color), "render_class": b.render_class.name.lower()}
+            {
+                "id": b.id,
+                "name": b.name,
+                "color": list(b.color),
+                "render_class": b.render_class.name.lower(),
+                "tiles": None if b.tiles is None else b.tiles._asdict(),
+            }
             for b in BLOCKS
         ],
         separators=(",", ":"),
     ).encode()
 
 
-@router.get("/v1/blocks", tags=["meta"], summary="The block registry (ids, names, colours, render classes)")
-async def get_blocks(request: Request) -> Response:
-    data: bytes = request.app.state.blocks_json
-    etag = '"' + hashlib.blake2b(data, digest_size=12).hexdigest() + '"'
-    headers = {"ETag": etag, "Cache-Control": _SHORT_CACHE}
+def _digest(data: bytes) -> str:
+    return hashlib.blake2b(data, digest_size=12).hexdigest()
+
+
+def _etag(data: bytes) -> str:
+    return f'"{_digest(data)}"'
+
+
+def _cached_response(request: Request, data: bytes, etag: str, media_type: str, cache_control: str) -> Response:
+    headers = {"ETag": etag, "Cache-Control": cache_control}
     if etag_matches(request.headers.get("if-none-match"), etag):
         return Response(status_code=304, headers=headers)
-    return Response(data, media_type="application/json", headers=headers)
+    return Response(data, media_type=media_type, headers=headers)
+
+
+@dataclass(frozen=True)
+class TextureAtlas:
+    """The served atlas (a vertical strip) and its description, built once per process."""
+
+    png: bytes
+    etag: str
+    description: bytes  # the JSON of GET /v1/textures
+    description_etag: str
+
+
+def _tile_entry(index: int, name: str) -> dict[str, Any]:
+    x, y = textures.tile_position(index)
+    return {"index": index, "name": name, "x": x, "y": y}
+
+
+@functools.cache
+def texture_atlas() -> TextureAtlas:
+    png = textures.atlas_png()
+    digest = _digest(png)
+    count = len(textures.TILES)
+    description = {
+        "tile_size": textures.TILE_SIZE,
+        "columns": 1,
+        "rows": count,
+        "width": textures.TILE_SIZE,
+        "height": textures.TILE_SIZE * count,
+        "tiles": [_tile_entry(i, name) for i, name in enumerate(textures.TILES)],
+        "face_slots": list(FACE_SLOTS),
+        # Versioned by content: the PNG is cached as immutable, so a new atlas needs a new URL.
+        "png": f"{_TEXTURES_PNG}?v={digest[:16]}",
+        "etag": f'"{digest}"',
+    }
+    data = json.dumps(description, separators=(",", ":")).encode()
+    return TextureAtlas(png, f'"{digest}"', data, _etag(data))
+
+
+@router.get("/v1/blocks", tags=["meta"], summary="The block registry (ids, names, colours, render classes, tiles)")
+async def get_blocks(request: Request) -> Response:
+    data: bytes = request.app.state.blocks_json
+    return _cached_response(request, data, _etag(data), "application/json", _SHORT_CACHE)
+
+
+_NOT_MODIFIED: dict[int | str, dict[str, Any]] = {304: {"description": "Not modified (If-None-Match)"}}
+
+
+@router.get(
+    "/v1/textures",
+    tags=["meta"],
+    summary="The texture atlas layout: tile size, tile names and positions, face slots, the PNG's URL",
+    operation_id="get_textures",
+    responses={200: {"content": {"application/json": {}}}, **_NOT_MODIFIED},
+)
+async def get_textures(request: Request) -> Response:
+    atlas = texture_atlas()
+    return _cached_response(request, atlas.description, atlas.description_etag, "application/json", _SHORT_CACHE)
+
+
+@router.get(
+    _TEXTURES_PNG,
+    tags=["meta"],
+    summary="The texture atlas (RGBA PNG): 16 x 16 tiles in a vertical strip, tile i at y = 16 i",
+    operation_id="get_textures_png",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}, **_NOT_MODIFIED},
+)
+async def get_textures_png(
+    request: Request,
+    v: Annotated[
+        str | None,
+        Query(description="Cache-busting version (GET /v1/textures gives the URL); any value gets this atlas"),
+    ] = None,
+) -> Response:
+    atlas = texture_atlas()
+    return _cached_response(request, atlas.png, atlas.etag, "image/png", _IMMUTABLE)
 
 
 @router.get("/v1/info", tags=["meta"], summary="Versions, chunk geometry, limits and coordinate ranges")

@@ -2,7 +2,7 @@
 
 1. Start the real server (loadtest.harness.start_server: 2 pool workers, default queue_limit, 1 GiB cache).
 2. Peak: closed loop over distinct cold surface chunks (cy=0, fresh world) with coldget
-   (benchmarks/bench_server.py) on enough connections to keep every pool slot busy -> chunks/s.
+   (benchmarks/coldget.c, run by benchmarks/cclient.py) on enough connections to keep every pool slot busy -> chunks/s.
 3. Overload: ``overget`` (C, below, compiled with cc) sends FACTOR x peak requests/s on a fixed
    schedule, each a distinct cold chunk, on up to --max-conn keep-alive connections, and probes
    /healthz every 20 ms on a connection of its own; latencies count from the scheduled send time.
@@ -414,14 +414,12 @@ def summarise(run: dict[str, Any], rate: float, seconds: float) -> dict[str, Any
 
 def peak_rate(coldget_exe: str, url: str, seconds: float, connections: int, rounds: int) -> dict[str, Any]:
     """Closed-loop cold rate over distinct surface chunks of fresh worlds (coldget): best of ``rounds``."""
-    import bench_server  # read-only: its coldget client and runner
+    import cclient
 
     runs = []
     for k in range(rounds):
-        with tempfile.TemporaryDirectory() as tmp:
-            plist = Path(tmp) / "paths"
-            plist.write_text("\n".join(distinct_paths(int(seconds * 6000) + 1000, f"peak{k}-")) + "\n")
-            runs.append(bench_server.coldget(coldget_exe, url, plist, seconds, connections))
+        paths = distinct_paths(int(seconds * 6000) + 1000, f"peak{k}-")
+        runs.append(cclient.run(coldget_exe, url, paths, seconds=seconds, connections=connections))
     best = max(runs, key=lambda r: r["req_per_s"])
     return {"chunks_per_s": best["req_per_s"], "rounds": runs, "connections": connections, "seconds": seconds}
 
@@ -553,7 +551,7 @@ def main() -> None:
     ap.add_argument("--sources", type=int, default=0, help="spread the overload over N client addresses (127.0.0.2..)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "overload-results")
     a = ap.parse_args()
-    import bench_server  # read-only: coldget's source and builder
+    import cclient  # the shared coldget client (benchmarks/coldget.c)
 
     fig: dict[str, Any] = {
         "command": "python benchmarks/bench_overload.py " + " ".join(sys.argv[1:]),
@@ -569,9 +567,10 @@ def main() -> None:
     }
     tools = tempfile.TemporaryDirectory()
     overget = build_overget(Path(tools.name))
-    coldget = bench_server.build_coldget(Path(tools.name))
-    if not coldget:
-        raise SystemExit("no C compiler: coldget cannot be built")
+    try:
+        coldget = cclient.build(Path(tools.name))
+    except RuntimeError as exc:
+        raise SystemExit(str(exc)) from None
     extra = dict(kv.split("=", 1) for kv in a.setting)
     fig["extra_settings"] = extra
     fig["queue_limit"] = int(extra.get("queue_limit", 256))  # 256: the server's default

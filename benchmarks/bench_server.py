@@ -6,8 +6,9 @@
    seed of its own (so the server's cache holds none of them); the client fetches as many of the
    round's chunks as it can in ``--cold-seconds``, then the raw pool builds exactly the chunks the
    client got. The ratio is the median of the per-round ratios. The client (``coldget``, compiled
-   here from the C source below; ``--client wrk`` for wrk), the server's event loop and both sets of
-   pool workers share the machine's cores (2 here): the client's CPU is part of the HTTP figure.
+   here from benchmarks/coldget.c by benchmarks/cclient.py; ``--client wrk`` for wrk), the server's
+   event loop and both sets of pool workers share the machine's cores (2 here): the client's CPU is
+   part of the HTTP figure.
    Each round reports the CPU per chunk (from /proc) of the server's main process, the client, the
    raw pool's parent and both sets of workers, and the load average;
 3. cached hits/s of one compact mesh on one uvicorn process (target >= 5,000 req/s), with wrk;
@@ -43,172 +44,13 @@ import httpx
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import cclient  # noqa: E402
 
 SEED = "hello"
 WRK = shutil.which("wrk")
-CC = shutil.which("cc") or shutil.which("gcc")
-
-# The cold rounds' client (compiled at start when a C compiler is there, else wrk is used).
-_COLDGET_C = r"""/* coldget: a minimal HTTP/1.1 load client for bench_server.py's cold rounds.
- *
- * Usage: coldget HOST PORT CONNECTIONS SECONDS PATHFILE
- *
- * Each of CONNECTIONS keep-alive connections sends one GET at a time, taking the next path of
- * PATHFILE (one per line, in order), until SECONDS have passed; it prints
- * "requests N non2xx K bytes B seconds S". Responses must carry Content-Length (the service's
- * chunk responses do). It does what wrk does for these rounds with less CPU per response: it reads
- * the head (and what follows it in the same 16 KiB read), then discards the rest of the body inside
- * the kernel (recv with MSG_TRUNC: counted, not copied) instead of wrk's 8 KiB reads through its
- * HTTP parser, so more of the machine's two cores is left to the server under test.
- */
-#define _GNU_SOURCE
-#include <arpa/inet.h>
-#include <errno.h>
-#include <fcntl.h>
-#include <netinet/in.h>
-#include <netinet/tcp.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <strings.h>
-#include <sys/epoll.h>
-#include <sys/socket.h>
-#include <time.h>
-#include <unistd.h>
-
-#define BUF (16 * 1024)
-#define DISCARD (1 << 30)
-
-struct conn {
-    int fd;
-    char *buf;
-    size_t have;      /* header bytes held (until the blank line) */
-    long long remain; /* body bytes still to come; -1 while reading the head */
-};
-
-static char **paths;
-static size_t npaths, next_path;
-static const char *host;
-
-static double now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec + ts.tv_nsec / 1e9;
-}
-
-static int send_request(struct conn *c) {
-    char req[4096];
-    if (next_path >= npaths) {
-        fprintf(stderr, "coldget: the path list was exhausted\n");
-        exit(3);
-    }
-    int n = snprintf(req, sizeof req, "GET %s HTTP/1.1\r\nHost: %s\r\n\r\n", paths[next_path++], host);
-    if (n <= 0 || n >= (int)sizeof req) return -1;
-    /* a request is small: the socket buffer always takes it whole */
-    return write(c->fd, req, (size_t)n) == n ? 0 : -1;
-}
-
-int main(int argc, char **argv) {
-    if (argc != 6) {
-        fprintf(stderr, "usage: coldget HOST PORT CONNECTIONS SECONDS PATHFILE\n");
-        return 2;
-    }
-    host = argv[1];
-    int port = atoi(argv[2]), nconn = atoi(argv[3]);
-    double seconds = atof(argv[4]);
-    FILE *f = fopen(argv[5], "r");
-    if (!f) { perror("coldget: paths"); return 2; }
-    size_t cap = 1024;
-    paths = malloc(cap * sizeof *paths);
-    char line[4096];
-    while (fgets(line, sizeof line, f)) {
-        line[strcspn(line, "\r\n")] = 0;
-        if (!*line) continue;
-        if (npaths == cap) paths = realloc(paths, (cap *= 2) * sizeof *paths);
-        paths[npaths++] = strdup(line);
-    }
-    fclose(f);
-
-    struct sockaddr_in addr = {.sin_family = AF_INET, .sin_port = htons((unsigned short)port)};
-    if (inet_pton(AF_INET, host, &addr.sin_addr) != 1) {
-        fprintf(stderr, "coldget: HOST must be an IPv4 address\n");
-        return 2;
-    }
-    int ep = epoll_create1(0);
-    struct conn *conns = calloc((size_t)nconn, sizeof *conns);
-    for (int i = 0; i < nconn; i++) {
-        struct conn *c = &conns[i];
-        c->fd = socket(AF_INET, SOCK_STREAM, 0);
-        int one = 1;
-        setsockopt(c->fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-        if (connect(c->fd, (struct sockaddr *)&addr, sizeof addr) != 0) { perror("coldget: connect"); return 1; }
-        fcntl(c->fd, F_SETFL, O_NONBLOCK);
-        c->buf = malloc(BUF);
-        c->remain = -1;
-        struct epoll_event ev = {.events = EPOLLIN, .data.ptr = c};
-        epoll_ctl(ep, EPOLL_CTL_ADD, c->fd, &ev);
-    }
-    long long done = 0, non2xx = 0, bytes = 0;
-    double t0 = now(), end = t0 + seconds;
-    for (int i = 0; i < nconn; i++)
-        if (send_request(&conns[i])) { perror("coldget: write"); return 1; }
-    struct epoll_event evs[64];
-    for (;;) {
-        double left = end - now();
-        if (left <= 0) break;
-        int n = epoll_wait(ep, evs, 64, (int)(left * 1000) + 1);
-        if (n < 0 && errno == EINTR) continue;
-        for (int k = 0; k < n; k++) {
-            struct conn *c = evs[k].data.ptr;
-            for (;;) {
-                ssize_t r;
-                if (c->remain < 0) /* the head: read it */
-                    r = recv(c->fd, c->buf + c->have, BUF - c->have, MSG_DONTWAIT);
-                else /* the body: count it, do not copy it */
-                    r = recv(c->fd, NULL, c->remain < DISCARD ? (size_t)c->remain : DISCARD, MSG_TRUNC | MSG_DONTWAIT);
-                if (r < 0 && (errno == EAGAIN || errno == EINTR)) break;
-                if (r <= 0) { fprintf(stderr, "coldget: the server closed a connection\n"); return 1; }
-                size_t got = (size_t)r, used = 0;
-                if (c->remain < 0) { /* still in the head */
-                    c->have += got;
-                    char *eoh = memmem(c->buf, c->have, "\r\n\r\n", 4);
-                    if (!eoh) {
-                        if (c->have == BUF) { fprintf(stderr, "coldget: response head too large\n"); return 1; }
-                        continue;
-                    }
-                    size_t head = (size_t)(eoh - c->buf) + 4;
-                    if (c->have < 12 || strncmp(c->buf + 9, "2", 1) != 0) non2xx++;
-                    long long len = -1;
-                    for (char *p = c->buf; p < eoh; p++) {
-                        if ((*p == '\n') && strncasecmp(p + 1, "content-length:", 15) == 0) {
-                            len = atoll(p + 16);
-                            break;
-                        }
-                    }
-                    if (len < 0) { fprintf(stderr, "coldget: a response without Content-Length\n"); return 1; }
-                    c->remain = len;
-                    used = head;
-                    got = c->have;
-                    c->have = 0;
-                }
-                long long body = (long long)(got - used);
-                if (body > c->remain) { fprintf(stderr, "coldget: more bytes than Content-Length\n"); return 1; }
-                c->remain -= body;
-                bytes += body;
-                if (c->remain == 0) {
-                    done++;
-                    c->remain = -1;
-                    if (now() < end && send_request(c)) { perror("coldget: write"); return 1; }
-                }
-            }
-        }
-    }
-    double dt = now() - t0;
-    printf("requests %lld non2xx %lld bytes %lld seconds %.6f\n", done, non2xx, bytes, dt);
-    return 0;
-}
-"""
 
 _LUA = """
 local paths = {}
@@ -224,7 +66,7 @@ end
 def surface_coords(parity: int, n: int, x0: int = 0, step: int = 2) -> list[tuple[int, int, int]]:
     """Distinct chunks at cy=0 (the surface layer over most of the world): columns of 100 chunks
     (z -50..49) from x0 + parity on, every ``step``-th x."""
-    out = []
+    out: list[tuple[int, int, int]] = []
     x = x0 + parity
     while len(out) < n:
         for z in range(-50, 50):
@@ -301,16 +143,18 @@ class RawPool:
         """Build ``coords`` with ``concurrency`` requests outstanding (as many as the HTTP client's
         connections: more than the pool's slots, so the workers never wait)."""
         from server.pool import worker
+        from worldgen.options import MeshOptions
         from worldgen.seeds import seed_to_int
 
         s = seed_to_int(seed)  # as the server maps the seed text of a URL
+        options = MeshOptions("compact", 4, "culled")  # the .../mesh URL's defaults
         todo = iter(coords)
         total = 0
 
         async def feed() -> None:
             nonlocal total
             for c in todo:
-                data, _ = await self.pool.run((s, c), worker.build_mesh, s, c, "compact", 4, "culled")
+                data, _, _ = await self.pool.run((s, c), worker.build_mesh, s, c, options)
                 total += len(data)
 
         workers = [w.process.pid for w in self.pool._workers if w.process.pid is not None]
@@ -373,7 +217,7 @@ def wrk(
     env: dict[str, str] | None = None,
     headers: tuple[str, ...] = (),
     threads: int = 1,
-) -> dict[str, float]:
+) -> dict[str, Any]:
     assert WRK is not None
     cmd = [WRK, f"-t{threads}", f"-c{connections}", f"-d{max(1, round(duration))}s", "--latency"]
     for h in headers:
@@ -396,35 +240,17 @@ def wrk(
         "p50": lat.get("50", "?"),
         "p99": lat.get("99", "?"),
         "cpu_s": after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime,
-    }  # type: ignore[dict-item]
+    }
 
 
 # -- 2. cold HTTP ------------------------------------------------------------------------------
 def build_coldget(directory: Path) -> str | None:
-    """Compile the cold rounds' client; None without a C compiler (then wrk is used)."""
-    if not CC:
+    """Compile the cold rounds' client (benchmarks/coldget.c); None without a C compiler (then wrk is used)."""
+    try:
+        return cclient.build(directory)
+    except RuntimeError as exc:
+        print(f"{exc}: the cold rounds use wrk", file=sys.stderr, flush=True)
         return None
-    src, exe = directory / "coldget.c", directory / "coldget"
-    src.write_text(_COLDGET_C)
-    subprocess.run([CC, "-O2", "-o", str(exe), str(src)], check=True)
-    return str(exe)
-
-
-def coldget(exe: str, url: str, plist: Path, duration: float, connections: int) -> dict[str, Any]:
-    host, port = url.removeprefix("http://").rsplit(":", 1)
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    out = subprocess.run([exe, host, port, str(connections), str(duration), str(plist)], capture_output=True, text=True)
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if out.returncode:
-        raise RuntimeError(f"coldget failed ({out.returncode}): {out.stderr.strip()}")
-    f = out.stdout.split()
-    requests, non2xx, seconds = int(f[1]), int(f[3]), float(f[7])
-    return {
-        "req_per_s": requests / seconds,
-        "requests": requests,
-        "non_2xx": non2xx,
-        "cpu_s": after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime,
-    }
 
 
 COLDGET: str | None = None
@@ -446,7 +272,7 @@ def cold_http_rate(
         lua.write_text(_LUA)
         if COLDGET or WRK:
             if COLDGET:
-                r = coldget(COLDGET, url, plist, duration, connections)
+                r = cclient.run(COLDGET, url, paths, seconds=duration, connections=connections)
             else:
                 env = {"BENCH_PATHS": str(plist)}
                 r = wrk(url, duration=duration, connections=connections, script=str(lua), env=env)

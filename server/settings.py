@@ -137,7 +137,9 @@ class Settings(BaseSettings):
     )
     # 1, as nginx: 3.4x faster than 6 on a mesh (0.7 vs 2.4 ms for 47 KB) for 3.5% more bytes.
     gzip_level: int = Field(default=1, ge=1, le=9)
-    zstd_level: int = Field(default=3, ge=1, le=22)
+    # 1: on chunk meshes as small as 3 (0.423 vs 0.421 of identity) for 16 % less CPU (184 vs
+    # 219 us a 74 KB mesh); every cold zstd chunk pays it in a pool worker (benchmarks/README.md).
+    zstd_level: int = Field(default=1, ge=1, le=22)
     max_map_size: int = Field(
         default=1024, ge=16, le=4096, description="Largest map.png width or height (pixels)"
     )

@@ -362,7 +362,7 @@ def test_a_chunk_built_by_one_replica_is_a_redis_hit_on_the_other(
     # shared cache keeps), tagged; B served identity from it, and serves zstd without compressing.
     key = "worldgen:mac2:" + ra.headers["etag"]
     stored = redis_server.client().get(key)
-    zstd = zstandard.ZstdCompressor(level=3).compress(ra.content)
+    zstd = zstandard.ZstdCompressor(level=Settings().zstd_level).compress(ra.content)
     assert stored == tagged(derive_mac_key(MAC_KEY), key, zstd, "zstd") and stored.startswith(MAGIC)
     rz = httpx.get(b.url + path, headers={"Accept-Encoding": "zstd"}, timeout=30)
     assert rz.headers["content-encoding"] == "zstd" and rz.content == ra.content  # httpx decodes it
@@ -537,7 +537,7 @@ def test_replicas_sign_with_the_shared_key_so_a_forger_without_it_is_refused(
     ra = httpx.get(a.url + MESH.format(x=12, y=2, z=3), headers=identity, timeout=30)
     _stored(a, 1)
     key = _redis_key(redis_server, ra.headers["etag"])
-    zstd = zstandard.ZstdCompressor(level=3).compress(ra.content)
+    zstd = zstandard.ZstdCompressor(level=Settings().zstd_level).compress(ra.content)
     assert r.get(key) == tagged(derive_mac_key(MAC_KEY), key, zstd, "zstd")  # signed with WORLDGEN_REDIS_MAC_KEY
     # a forger who knows the format and the key, but not the secret: the unkeyed checksum
     r.set(key, tagged(b"", key, world.chunk_mesh(13, 2, 3)))

@@ -154,7 +154,7 @@ class RawPool:
         async def feed() -> None:
             nonlocal total
             for c in todo:
-                data, _, _ = await self.pool.run((s, c), worker.build_mesh, s, c, options)
+                data, _, _, _ = await self.pool.run((s, c), worker.build_mesh, s, c, options)
                 total += len(data)
 
         workers = [w.process.pid for w in self.pool._workers if w.process.pid is not None]

@@ -156,7 +156,7 @@ def test_the_client_is_its_own_distribution() -> None:
     main = tomllib.loads((ROOT / "pyproject.toml").read_text())
     assert not any("voxel_client" in p for p in main["tool"]["setuptools"]["packages"]["find"]["include"])
     assert not any(d.startswith("redis") for d in main["project"]["dependencies"])
-    assert main["project"]["optional-dependencies"]["redis"] == ["redis>=5.0", "hiredis>=3.0"]
+    assert main["project"]["optional-dependencies"]["redis"] == ["redis>=5.0"]
     assert "voxel-worldgen[redis]" in main["project"]["optional-dependencies"]["dev"]
     # What is installed here (scripts/bootstrap: -e clients/python) is that distribution.
     assert voxel_client.__file__ is not None

@@ -92,7 +92,8 @@ def test_a_workers_variant_is_exactly_its_size_once_received() -> None:
     libc.malloc_usable_size.restype = ctypes.c_size_t
     libc.malloc_usable_size.argtypes = [ctypes.c_void_p]
     built = worker.build_mesh(7, (2, -1, 2), MeshOptions(), (("zstd", 3),))
-    data, variants, timings = pickle.loads(pickle.dumps(built, protocol=pickle.HIGHEST_PROTOCOL))
+    data, variants, tag, timings = pickle.loads(pickle.dumps(built, protocol=pickle.HIGHEST_PROTOCOL))
+    assert tag == b""  # no sealing asked for
     assert [stage for stage, _ in timings] == ["fill", "mesh", "encode", "compress"]
     ((coding, coded),) = variants
     assert coding == "zstd" and zstandard.ZstdDecompressor().decompress(coded) == data == World(7).chunk_mesh(2, -1, 2)

@@ -243,7 +243,8 @@ class ChunkService:
                 body = Body(data, etag)
                 self._keep(body, variants)
                 return body
-        return await self._built(etag, self._pool.submit(etag, fn, *args, self._plan(encoding)))
+        sealing = None if self._shared is None else self._shared.sealing(etag)
+        return await self._built(etag, self._pool.submit(etag, fn, *args, self._plan(encoding), sealing))
 
     def _plan(self, encoding: Encoding) -> Plan:
         """The codings a cold build makes beside its payload: the one its request will send, and
@@ -254,12 +255,12 @@ class ChunkService:
         return tuple((enc, self._levels[enc]) for enc in wanted)
 
     async def _built(self, etag: str, job: Job) -> Body:
-        data, variants, timings = await self._pool.wait(job)
+        data, variants, tag, timings = await self._pool.wait(job)
         self._observe(timings)
         body = Body(data, etag)
         self._keep(body, variants)
         if self._shared is not None:
-            self._shared.put(etag, data, dict(variants).get("zstd"))
+            self._shared.put(etag, data, dict(variants).get("zstd"), tag)
         return body
 
     def _observe(self, timings: tuple[tuple[str, float], ...]) -> None:
@@ -296,7 +297,9 @@ class ChunkService:
         if not self._pool.ready or self._pool.full():
             return None
         try:
-            _, variants, timings = await self._pool.run(("compress", body.etag, plan), worker.compress, body.data, plan)
+            _, variants, _, timings = await self._pool.run(
+                ("compress", body.etag, plan), worker.compress, body.data, plan
+            )
         except ServiceUnavailable:  # timed out or crashed: identity serves this request as well
             return None
         self._observe(timings)

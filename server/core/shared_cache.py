@@ -14,8 +14,11 @@ Cheap on the event loop, which every request shares: the look-ups made in one tu
 to Redis as one ``MGET`` (one round trip for all of them); stores are queued and written as one
 pipeline of ``SET`` commands while the request is already answered; Redis keeps a body's zstd variant
 (made by the worker that built it) rather than its identity bytes where that is smaller, so a
-replica tags and sends a quarter of the bytes, and a hit for a zstd client needs no compression
-(identity is decompressed from it, ~1.5 GB/s). hiredis (the ``redis`` extra) parses the replies.
+replica sends a quarter of the bytes, and a hit for a zstd client needs no compression (identity is
+decompressed from it, ~1.5 GB/s); and the worker tags what Redis keeps (:meth:`SharedCache.sealing`),
+so the event loop never hashes a body it stores. redis-py runs without hiredis: its C packer copies
+each large value into the command (with it, a look-up and a store cost 100-117 us of CPU, without
+68-75 us: 45 KB values, 16 at a time).
 
 Redis is an optimisation, never a dependency: every call is bounded by a short timeout (default
 100 ms, no retries), any failure is counted and treated as a miss, and a circuit breaker skips Redis
@@ -55,7 +58,6 @@ import asyncio
 import contextlib
 import enum
 import functools
-import hashlib
 import hmac
 import logging
 import time
@@ -64,7 +66,8 @@ from typing import Any, TypeVar
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
-from server.codings import Encoding, Variants
+from server.codings import Variants
+from server.seal import CODING_BYTES, HEADER_BYTES, MAGIC, derive_mac_key, seal, tag, tagged
 
 __all__ = ["BreakerState", "CircuitBreaker", "SharedCache", "SharedCacheMetrics", "derive_mac_key", "tagged"]
 
@@ -72,13 +75,8 @@ log = logging.getLogger("server.shared_cache")
 
 T = TypeVar("T")
 
-# A tagged value: MAGIC, the 32-byte tag, the body's coding (one byte: identity or zstd), then the
-# body (docs/deploy.md, "Integrity").
-MAGIC = b"wgm2"
-TAG_BYTES = 32
-_IDENTITY, _ZSTD = b"i", b"z"
-_HEADER = len(MAGIC) + TAG_BYTES + 1
-_PERSON = b"worldgen-cache"  # BLAKE2b personalisation: these tags are for nothing else
+_IDENTITY, _ZSTD = CODING_BYTES["identity"], CODING_BYTES["zstd"]
+_HEADER = HEADER_BYTES
 REJECT_REASONS = ("untagged", "mac")
 
 _BUCKETS = (0.0002, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25)
@@ -191,34 +189,6 @@ class SharedCacheMetrics:
         )
 
 
-def derive_mac_key(secret: bytes | str) -> bytes:
-    """The 32-byte BLAKE2b key made from the shared secret (any length; text is UTF-8 encoded)."""
-    raw = secret.encode() if isinstance(secret, str) else bytes(secret)
-    return hashlib.blake2b(raw, digest_size=32, person=b"worldgen-mackey").digest()
-
-
-def _tag(mac_key: bytes, key: str, coding: bytes | memoryview, body: bytes | memoryview) -> bytes:
-    name = key.encode()
-    h = hashlib.blake2b(key=mac_key, digest_size=TAG_BYTES, person=_PERSON)
-    h.update(len(name).to_bytes(4, "big"))
-    h.update(name)
-    h.update(coding)
-    h.update(body)
-    return h.digest()
-
-
-def _tagged(mac_key: bytes, key: str, coding: bytes, body: bytes) -> bytes:
-    return b"".join((MAGIC, _tag(mac_key, key, coding, body), coding, body))
-
-
-def tagged(mac_key: bytes, key: str, body: bytes, coding: Encoding = "identity") -> bytes:
-    """The value stored in Redis for ``body`` (in ``coding``: identity or zstd) under the Redis key
-    ``key`` (``mac_key`` from :func:`derive_mac_key`, or ``b""`` for the unkeyed checksum)."""
-    if coding not in ("identity", "zstd"):
-        raise ValueError(f"Redis holds identity or zstd bodies, not {coding!r}")
-    return _tagged(mac_key, key, _ZSTD if coding == "zstd" else _IDENTITY, body)
-
-
 class SharedCache:
     """Bodies by ETag in Redis (redis-py asyncio client), bounded in time, behind a circuit breaker,
     each value tagged with a keyed MAC over its key and body and verified on every read."""
@@ -292,6 +262,7 @@ class SharedCache:
         self._queued_bytes = 0
         self._store_task: asyncio.Task[None] | None = None
         self._zstd: Any = None
+        self._loop: asyncio.AbstractEventLoop | None = None
 
     def key(self, etag: str) -> str:
         return self.prefix + etag
@@ -335,7 +306,7 @@ class SharedCache:
         key = self.key(etag)
         found = self._lookups.get(key)
         if found is None:
-            loop = asyncio.get_running_loop()
+            loop = self._running_loop()
             found = self._lookups[key] = loop.create_future()
             if self._lookup_task is None:  # runs after the look-ups made in this turn have queued up
                 self._lookup_task = loop.create_task(self._lookup())
@@ -370,7 +341,7 @@ class SharedCache:
             self._reject(key, "untagged")
             return None
         coding, payload = view[_HEADER - 1 : _HEADER], view[_HEADER:]
-        if not hmac.compare_digest(view[len(MAGIC) : _HEADER - 1], _tag(self._mac_key, key, coding, payload)):
+        if not hmac.compare_digest(view[len(MAGIC) : _HEADER - 1], tag(self._mac_key, key, coding, payload)):
             self._reject(key, "mac")
             return None
         self.metrics.hits.inc()
@@ -405,12 +376,20 @@ class SharedCache:
         )
 
     # -- stores: queued, written in pipelines off the request's path --------------------------
-    def put(self, etag: str, data: bytes, zstd: bytes | None = None) -> asyncio.Future[bool] | None:
+    def sealing(self, etag: str) -> tuple[bytes, str]:
+        """(MAC key, Redis key) for a worker to tag ``etag``'s body with (:func:`server.seal.tag`)."""
+        return self._mac_key, self.key(etag)
+
+    def put(
+        self, etag: str, data: bytes, zstd: bytes | None = None, tag_: bytes | None = None
+    ) -> asyncio.Future[bool] | None:
         """Queue ``etag``'s body for Redis (with the TTL) and return at once: the stores queued
         meanwhile go out in one pipeline. Redis keeps ``zstd`` (the body's zstd variant, ``b""``
         or None: there is none smaller) in its place when there is one, a quarter of the bytes to
-        send and to tag. Returns a future of whether the store succeeded, or None when it is not
-        made (too large, already queued, or the queue holds ``max_queued_bytes``)."""
+        send. ``tag_`` is the tag of what is kept if the worker that built it made it (with
+        :meth:`sealing`), else it is made here. Returns a future of whether the store succeeded,
+        or None when it is not made (too large, already queued, or the queue holds
+        ``max_queued_bytes``)."""
         if len(data) > self.max_body_bytes:
             self.metrics.too_large.inc()
             return None
@@ -421,8 +400,8 @@ class SharedCache:
         if self._queued_bytes + len(payload) > self.max_queued_bytes:
             self.metrics.dropped.inc()
             return None
-        value = _tagged(self._mac_key, key, coding, payload)
-        loop = asyncio.get_running_loop()
+        value = seal(tag_ if tag_ else tag(self._mac_key, key, coding, payload), coding, payload)
+        loop = self._running_loop()
         done: asyncio.Future[bool] = loop.create_future()
         self._stores[key] = (value, done)
         self._queued_bytes += len(payload)
@@ -434,6 +413,13 @@ class SharedCache:
         """:meth:`put` and wait for it: True once Redis holds the value (for tests and tools)."""
         done = self.put(etag, data, zstd)
         return False if done is None else await done
+
+    def _running_loop(self) -> asyncio.AbstractEventLoop:
+        # asyncio.get_running_loop() makes a getpid() system call each time (3.11): kept per loop
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            loop = self._loop = asyncio.get_running_loop()
+        return loop
 
     async def _store(self) -> None:
         try:

@@ -27,6 +27,7 @@ import struct
 import time
 from typing import TYPE_CHECKING, Any
 
+from server import seal
 from server.codings import Plan, Variants, compress_plan
 
 # worldgen (numba) is imported inside the functions: a worker must set NUMBA_NUM_THREADS first.
@@ -54,9 +55,13 @@ __all__ = [
 Timings = tuple[tuple[str, float], ...]
 Result = tuple[bytes, Timings]
 """What a column or map job returns: the body and its stage timings."""
-Built = tuple[bytes, Variants, Timings]
+Built = tuple[bytes, Variants, bytes, Timings]
 """What a chunk job returns: the identity payload, its coded variants (as the job's plan asked,
-``b""`` for one that would not be smaller) and the stage timings."""
+``b""`` for one that would not be smaller), the shared cache's tag of what Redis keeps (its zstd
+variant if there is one, else the payload; ``b""`` when the job was given no ``sealing``) and the
+stage timings."""
+Sealing = tuple[bytes, str] | None
+"""(MAC key, Redis key) to tag a body with for the shared cache (:mod:`server.seal`), or None."""
 
 _warmed = False
 _build_delay = 0.0
@@ -171,48 +176,58 @@ def _guarded(fn: Any) -> Any:
 
 
 @_guarded
-def build_mesh(seed: int, coord: tuple[int, int, int], options: MeshOptions, plan: Plan = ()) -> Built:
-    """The chunk's mesh payload (fill -> mesh -> encode) and its variants in the codings of
-    ``plan``, with each stage's time."""
+def build_mesh(
+    seed: int, coord: tuple[int, int, int], options: MeshOptions, plan: Plan = (), sealing: Sealing = None
+) -> Built:
+    """The chunk's mesh payload (fill -> mesh -> encode), its variants in the codings of ``plan``
+    and their shared-cache tag (with ``sealing``), with each stage's time."""
     from worldgen import pipeline
 
     timings: list[tuple[str, float]] = []
     data = pipeline.mesh_payload(_world(seed), coord, options, timings=lambda *stage: timings.append(stage))
-    return data, *_compressed(data, plan, timings)
+    return data, *_compressed(data, plan, sealing, timings)
 
 
 @_guarded
-def build_voxels(seed: int, coord: tuple[int, int, int], padding: int, plan: Plan = ()) -> Built:
+def build_voxels(
+    seed: int, coord: tuple[int, int, int], padding: int, plan: Plan = (), sealing: Sealing = None
+) -> Built:
     from worldgen import pipeline
 
     timings: list[tuple[str, float]] = []
     data = pipeline.voxels_payload(_world(seed), coord, padding, timings=lambda *stage: timings.append(stage))
-    return data, *_compressed(data, plan, timings)
+    return data, *_compressed(data, plan, sealing, timings)
 
 
 @_guarded
 def compress(data: bytes, plan: Plan) -> Built:
     """The variants of a body built earlier (a cached body asked for in another coding); the
     payload itself is not sent back (``b""``)."""
-    return b"", *_compressed(data, plan, [])
+    return b"", *_compressed(data, plan, None, [])
 
 
-def _compressed(data: bytes, plan: Plan, timings: list[tuple[str, float]]) -> tuple[Variants, Timings]:
+def _compressed(
+    data: bytes, plan: Plan, sealing: Sealing, timings: list[tuple[str, float]]
+) -> tuple[Variants, bytes, Timings]:
+    variants: Variants = ()
     if plan:
         t0 = time.perf_counter()
         variants = compress_plan(data, plan)
         timings.append(("compress", time.perf_counter() - t0))
-    else:
-        variants = ()
-    return variants, tuple(timings)
+    tag = b""
+    if sealing is not None:
+        zstd = dict(variants).get("zstd")
+        coding, kept = (seal.CODING_BYTES["zstd"], zstd) if zstd else (seal.CODING_BYTES["identity"], data)
+        tag = seal.tag(sealing[0], sealing[1], coding, kept)
+    return variants, tag, tuple(timings)
 
 
 @_guarded
-def build_column(seed: int, x: int, z: int, plan: Plan = ()) -> Built:
+def build_column(seed: int, x: int, z: int, plan: Plan = (), sealing: Sealing = None) -> Built:
     t0 = time.perf_counter()
     info = _world(seed).column(x, z).as_dict()
     data = json.dumps(info, separators=(",", ":"), sort_keys=True).encode()
-    return data, *_compressed(data, plan, [("column", time.perf_counter() - t0)])
+    return data, *_compressed(data, plan, sealing, [("column", time.perf_counter() - t0)])
 
 
 @_guarded

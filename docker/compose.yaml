@@ -43,7 +43,7 @@ services:
     secrets: [redis_password, redis_mac_key]
     networks:
       default:
-        # nginx.conf resolves tasks.worldgen (the name swarm gives a service's tasks)
+        # nginx's watcher resolves tasks.worldgen (the name swarm gives a service's tasks)
         aliases: [tasks.worldgen]
 
   nginx:

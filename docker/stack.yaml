@@ -6,9 +6,10 @@
 #   docker stack rm worldgen
 #
 # Every service uses endpoint_mode: dnsrr (DNS round robin, no virtual IP): swarm's VIP load
-# balancing and its ingress routing mesh need IPVS, which some kernels (this machine's) lack. nginx
-# resolves tasks.worldgen on Docker's DNS (127.0.0.11) every second and spreads requests over the
-# tasks, so tasks that are added, moved or replaced are picked up without a reload. nginx's port is
+# balancing and its ingress routing mesh need IPVS, which some kernels (this machine's) lack. The
+# nginx image's watcher looks tasks.worldgen up on Docker's DNS every second and reloads nginx with
+# the tasks' addresses when they change (docker/nginx/upstreams.sh), and nginx spreads requests over
+# them, so tasks that are added, moved or replaced are picked up. nginx's port is
 # published in mode: host on the nodes that run it (swarm cannot bind it to one address: firewall
 # it, or put a load balancer / CDN in front). On several hosts the images must come from a registry
 # every node can pull from (set WORLDGEN_IMAGE, NGINX_IMAGE, REDIS_IMAGE). The secrets (Redis's

@@ -7,6 +7,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from loadtest.proxy import NGINX_CONF, RunningNginx, loopback_conf, start_nginx
+from loadtest.proxy import NGINX_CONF, UPSTREAMS_FILE, RunningNginx, loopback_conf, start_nginx, write_upstreams
 
-__all__ = ["NGINX_CONF", "RunningNginx", "loopback_conf", "start_nginx"]
+__all__ = ["NGINX_CONF", "UPSTREAMS_FILE", "RunningNginx", "loopback_conf", "start_nginx", "write_upstreams"]

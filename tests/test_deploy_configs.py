@@ -91,29 +91,92 @@ def test_stack_config() -> None:
     _compose_config(DOCKER / "stack.yaml")
 
 
+def _nginx_test(conf_text: str, prefix: Path, servers: str) -> subprocess.CompletedProcess[str]:
+    """`nginx -t` on ``conf_text`` with its /tmp paths under ``prefix`` and ``servers`` as the
+    upstream's include file."""
+    nginx = shutil.which("nginx") or "/usr/sbin/nginx"
+    if not Path(nginx).exists():
+        pytest.fail("nginx is missing (scripts/install-system-deps installs it)")
+    (prefix / "nginx-upstreams.conf").write_text(servers)
+    conf = prefix / "nginx.conf"
+    conf.write_text(conf_text.replace("/tmp/", f"{prefix}/").replace("/dev/stderr", f"{prefix}/error.log"))
+    return subprocess.run(
+        [nginx, "-t", "-q", "-p", str(prefix), "-c", str(conf), "-e", str(prefix / "error.log")],
+        capture_output=True, text=True, timeout=30,
+    )
+
+
 def test_nginx_conf_is_valid_and_caches_chunks(tmp_path: Path) -> None:
     text = (DOCKER / "nginx.conf").read_text()
     for needle in (
         "proxy_cache_lock on",
         "proxy_next_upstream error timeout",
         "limit_req zone=perclient",
-        "resolver 127.0.0.11",
-        "tasks.worldgen",
+        "upstream worldgen {",
+        "include /tmp/nginx-upstreams.conf;",
+        "keepalive 64;",
         "X-Cache-Status",
         "gzip off",
         "proxy_ignore_headers Vary",
     ):
         assert needle in text, needle
-    nginx = shutil.which("nginx") or "/usr/sbin/nginx"
-    if not Path(nginx).exists():
-        pytest.fail("nginx is missing (scripts/install-system-deps installs it)")
-    conf = tmp_path / "nginx.conf"
-    conf.write_text(text.replace("/tmp/", f"{tmp_path}/").replace("/dev/stderr", f"{tmp_path}/error.log"))
-    proc = subprocess.run(
-        [nginx, "-t", "-q", "-p", str(tmp_path), "-c", str(conf), "-e", str(tmp_path / "error.log")],
-        capture_output=True, text=True, timeout=30,
-    )
+    proc = _nginx_test(text, tmp_path, "server 10.0.0.5:8000 max_fails=0;\n")
     assert proc.returncode == 0, proc.stderr
+
+
+def _code(text: str) -> str:
+    return "\n".join(line.split("#", 1)[0] for line in text.splitlines())
+
+
+def test_nginx_reaches_the_replicas_only_through_the_kept_alive_upstream() -> None:
+    """Issue 16 item 3: every proxy_pass goes to `upstream worldgen` (keepalive needs HTTP/1.1 and
+    an empty Connection header, the WebSocket its own), and no name is resolved at request time."""
+    code = _code((DOCKER / "nginx.conf").read_text())
+    passes = re.findall(r"proxy_pass\s+([^;]+);", code)
+    assert len(passes) >= 3 and set(passes) == {"http://worldgen"}, passes
+    assert "resolver" not in code and "$wg_upstream" not in code
+    assert re.search(r"(?m)^\s*proxy_http_version 1\.1;", code)
+    server = code[code.index("server {"):]
+    top = re.sub(r"location[^{]*\{[^}]*\}", "", server)
+    assert re.search(r'proxy_set_header\s+Connection\s+"";', top)
+    for block in re.findall(r"location[^{]*\{([^}]*)\}", server):
+        if "proxy_set_header" in block and "proxy_pass" in block:  # it sets its own Connection header
+            assert re.search(r'proxy_set_header\s+Connection\s+("";|\$wg_connection;)', block), block
+    upstream = re.search(r"upstream worldgen \{([^}]*)\}", code)
+    assert upstream and re.search(r"\bkeepalive \d+;", upstream.group(1)) and "zone " in upstream.group(1)
+    # the idle timeout is below the replicas' own (WORLDGEN_KEEP_ALIVE_TIMEOUT, 5 s by default)
+    m = re.search(r"keepalive_timeout (\d+)s;", upstream.group(1))
+    assert m and int(m.group(1)) < 5
+
+
+def test_the_nginx_image_runs_the_replica_watcher_with_matching_defaults(tmp_path: Path) -> None:
+    """The image's entrypoint runs docker/nginx/upstreams.sh, whose defaults are what nginx.conf
+    includes, the name compose and swarm give the replicas and their port; and what it writes is a
+    valid upstream for nginx.conf (with addresses, and with none yet)."""
+    dockerfile = (DOCKER / "nginx" / "Dockerfile").read_text()
+    assert "docker/nginx/upstreams.sh /usr/local/bin/nginx-upstreams" in dockerfile
+    assert re.search(r'ENTRYPOINT \["nginx-entrypoint"\]', dockerfile)
+    entry = (DOCKER / "nginx" / "entrypoint.sh").read_text()
+    assert "nginx-upstreams once" in entry and "nginx-upstreams watch &" in entry and 'exec "$@"' in entry
+    script = (DOCKER / "nginx" / "upstreams.sh").read_text()
+    assert "WG_UPSTREAM_FILE:-/tmp/nginx-upstreams.conf}" in script
+    assert "WG_UPSTREAM_NAME:-tasks.worldgen}" in script and "WG_UPSTREAM_PORT:-8000}" in script
+    compose = _compose_config(DOCKER / "compose.yaml")
+    assert "tasks.worldgen" in compose["services"]["worldgen"]["networks"]["default"]["aliases"]
+    assert "WORLDGEN_PORT" not in compose["services"]["worldgen"]["environment"]
+    assert "WORLDGEN_PORT=8000" in (DOCKER / "Dockerfile").read_text()  # the replicas' port
+    stack = _compose_config(DOCKER / "stack.yaml")
+    assert stack["services"]["worldgen"]["deploy"]["endpoint_mode"] == "dnsrr"  # tasks.worldgen: every task
+    text = (DOCKER / "nginx.conf").read_text()
+    for addrs in ("", "10.0.0.7 STREAM tasks.worldgen\n10.0.0.5 STREAM tasks.worldgen\n"):
+        (tmp_path / "dns").write_text(addrs)
+        out = tmp_path / "servers.conf"
+        env = {"PATH": "/usr/bin:/bin", "WG_UPSTREAM_FILE": str(out), "WG_UPSTREAM_RESOLVE": f"cat {tmp_path / 'dns'}"}
+        subprocess.run(["sh", str(DOCKER / "nginx" / "upstreams.sh"), "once"], env=env, check=True, timeout=30)
+        servers = out.read_text()
+        assert servers.count("server ") == max(1, addrs.count("STREAM")), servers
+        proc = _nginx_test(text, tmp_path, servers)
+        assert proc.returncode == 0, (servers, proc.stderr)
 
 
 def _trusted_networks(value: str) -> list[ipaddress.IPv4Network | ipaddress.IPv6Network]:
@@ -169,8 +232,7 @@ def test_nginx_overwrites_x_forwarded_for_in_every_location() -> None:
     """nginx names the client by the address that connected, never by what the client wrote; and as
     nginx inherits proxy_set_header only into locations that set none, each one that sets any must
     set X-Forwarded-For too."""
-    text = (DOCKER / "nginx.conf").read_text()
-    code = "\n".join(line.split("#", 1)[0] for line in text.splitlines())
+    code = _code((DOCKER / "nginx.conf").read_text())
     assert "$proxy_add_x_forwarded_for" not in code and "$http_x_forwarded_for" not in code
     server = code[code.index("server {"):]
     blocks = re.findall(r"location[^{]*\{([^}]*)\}", server)

@@ -43,12 +43,28 @@ BASE_IMAGE = "localhost/debian:bookworm"
 MESH = "/v1/worlds/hello/chunks/{}/{}/{}/mesh"
 
 
-def nginx_dns_valid() -> float:
-    """Seconds each nginx worker caches its lookup of the replicas (`resolver ... valid=N`)."""
-    text = (ROOT / "docker/nginx.conf").read_text()
-    m = re.search(r"^\s*resolver\s[^;]*\bvalid=(\d+)(ms|s|m|h)?", text, re.M)
-    assert m, "docker/nginx.conf has no resolver ... valid="
-    return int(m.group(1)) * {"ms": 0.001, "s": 1, None: 1, "m": 60, "h": 3600}[m.group(2)]
+def nginx_upstreams(engine: Engine, container: str) -> set[str]:
+    """The replica addresses in nginx's upstream: the server lines the image's watcher
+    (docker/nginx/upstreams.sh) wrote from Docker's DNS; nginx runs with them once it has reloaded."""
+    out = engine.docker("exec", container, "cat", "/tmp/nginx-upstreams.conf", check=False)
+    return {m.group(1) for m in re.finditer(r"^server (\d+\.\d+\.\d+\.\d+):\d+ max_fails=0;", out, re.M)}
+
+
+def container_ips(engine: Engine, containers: Sequence[str]) -> set[str]:
+    if not containers:
+        return set()
+    fmt = "{{range .NetworkSettings.Networks}}{{.IPAddress}} {{end}}"
+    return set(engine.docker("inspect", "-f", fmt, *containers).split())
+
+
+def wait_nginx_upstreams(engine: Engine, nginx: str, want: set[str], timeout: float = 30.0) -> None:
+    """Wait until nginx's upstream lists exactly ``want``, then for the reload (new workers) to be in
+    effect."""
+    deadline = time.monotonic() + timeout
+    while (have := nginx_upstreams(engine, nginx)) != want:
+        assert time.monotonic() < deadline, f"nginx's upstream lists {have}, not {want}"
+        time.sleep(0.3)
+    time.sleep(1.0)
 
 
 def _why_not() -> str | None:
@@ -384,17 +400,21 @@ def test_containers_run_as_non_root_on_a_read_only_root_filesystem(stack: Stack)
 
 def test_a_stopped_replica_costs_no_request(stack: Stack, world: World) -> None:
     a, b = stack.ids("worldgen")
-    stack.engine.docker("stop", "-t", "5", b)
+    (nginx,) = stack.ids("nginx")
+    eng = stack.engine
+    wait_nginx_upstreams(eng, nginx, container_ips(eng, [a, b]))  # nginx's watcher found both
+    eng.docker("stop", "-t", "5", b)
     try:
-        # new chunks (nginx misses): the first ones may still go to b's address (each nginx worker
-        # caches the lookup for `valid`, docker/nginx.conf)
-        # and are retried on a
+        # new chunks (nginx misses): the first ones may still go to b's address (until nginx's
+        # watcher drops it, ~1 s after Docker's DNS does) and are retried on a
         coords = [(x, 2, 21) for x in range(12)]
         get_chunks(stack.url, coords, world, **{"Accept-Encoding": "identity"})
-        assert metric(stack.engine, a, 'worldgen_cache_misses_total{kind="mesh"}') >= len(coords)  # a built them all
+        assert metric(eng, a, 'worldgen_cache_misses_total{kind="mesh"}') >= len(coords)  # a built them all
+        wait_nginx_upstreams(eng, nginx, container_ips(eng, [a]))  # the watcher dropped b
     finally:
-        stack.engine.docker("start", b)
-    wait_ready_inside(stack.engine, [b])
+        eng.docker("start", b)
+    wait_ready_inside(eng, [b])
+    wait_nginx_upstreams(eng, nginx, container_ips(eng, [a, b]))  # and added it back
 
 
 def test_a_stopped_redis_costs_no_request(stack: Stack, world: World) -> None:
@@ -424,28 +444,28 @@ class Swarm:
     url: str
 
     def routable(self, replicas: int = 2, timeout: float = 60.0) -> None:
-        """Wait until every nginx worker can route to ``replicas`` tasks.
+        """Wait until nginx routes to ``replicas`` tasks.
 
-        nginx caches its lookup of tasks.worldgen for ``valid=5s`` (docker/nginx.conf), one cache
-        per worker process. A task that started within the last 5 s may not be known yet, and if
-        the only task nginx knows is then killed, requests get 504 until the next lookup (the cause
-        of this test's earlier flakes). So: wait until Docker's DNS lists them all, then out-wait
-        nginx's cache."""
+        nginx's upstream lists the addresses its watcher (docker/nginx/upstreams.sh) last read from
+        Docker's DNS, once a second: a task that started within the last second may not be in it
+        yet, and if the only task nginx knows is then killed, requests fail until the next lookup.
+        (With per-worker DNS caching, `resolver ... valid=5s`, that was this test's earlier flake.)
+        So: wait until Docker's DNS lists them all, every one a running task, and nginx has loaded
+        exactly those."""
         eng = self.engine
         nginx = eng.docker("ps", "-q", "--filter", f"name={self.name}_nginx").split()[0]
         deadline = time.monotonic() + timeout
         while True:
             out = eng.docker("exec", nginx, "getent", "ahostsv4", "tasks.worldgen", check=False)
             listed = {line.split()[0] for line in out.splitlines() if line.strip()}
-            tasks = eng.docker("ps", "-q", "--filter", f"name={self.name}_worldgen").split()
-            fmt = "{{range .NetworkSettings.Networks}}{{.IPAddress}} {{end}}"
-            running = set(eng.docker("inspect", "-f", fmt, *tasks).split()) if tasks else set()
+            running = container_ips(eng, eng.docker("ps", "-q", "--filter", f"name={self.name}_worldgen").split())
             # every address listed is a running task (none dying), and there are enough of them
-            if len(listed) >= replicas and listed <= running:
+            if len(listed) >= replicas and listed <= running and nginx_upstreams(eng, nginx) == listed:
                 break
-            assert time.monotonic() < deadline, f"Docker's DNS lists {listed}, running tasks {running}"
+            assert time.monotonic() < deadline, (
+                f"Docker's DNS lists {listed}, running tasks {running}, nginx {nginx_upstreams(eng, nginx)}")
             time.sleep(0.5)
-        time.sleep(nginx_dns_valid() + 1)
+        time.sleep(1.0)  # the reload that loaded them: its new workers take over
 
     def running(self) -> list[str]:
         out = self.engine.docker(
@@ -520,8 +540,9 @@ def test_swarm_serves_byte_identical_chunks_from_two_replicas(swarm: Swarm, worl
 
 class SwarmWatch:
     """What nginx's side of the overlay looks like, sampled every ~0.5 s while a test runs: Docker's
-    DNS answer for tasks.worldgen (from inside the nginx container), the running tasks' addresses,
-    and the neighbour (ARP) table of nginx's network namespace. Printed, with nginx's error log,
+    DNS answer for tasks.worldgen (from inside the nginx container), the addresses in nginx's
+    upstream (its watcher's file), the running tasks' addresses, and the neighbour (ARP) table of
+    nginx's network namespace. Printed, with nginx's error log,
     when the test fails: what a flake needs to be explained."""
 
     def __init__(self, swarm: Swarm) -> None:
@@ -550,7 +571,8 @@ class SwarmWatch:
         running = eng.docker("inspect", "-f", fmt, *tasks, check=False).split() if tasks else []
         neigh = subprocess.run(["nsenter", "-t", self.pid, "-n", "ip", "-4", "neigh"], capture_output=True,
                                text=True, timeout=10).stdout.strip().replace("\n", "; ")
-        return f"{self.stamp()} dns={listed} tasks={running} neigh=[{neigh}]"
+        upstreams = sorted(nginx_upstreams(eng, self.nginx))
+        return f"{self.stamp()} dns={listed} nginx={upstreams} tasks={running} neigh=[{neigh}]"
 
     def _run(self) -> None:
         while not self._stop.is_set():

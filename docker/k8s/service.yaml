@@ -1,5 +1,7 @@
-# The replicas behind one ClusterIP. Put nginx (docker/nginx.conf, with the upstream set to this
-# Service) or an Ingress with caching, and a CDN, in front: chunk URLs are immutable.
+# The replicas behind one ClusterIP. Put nginx (docker/nginx.conf) or an Ingress with caching, and a
+# CDN, in front: chunk URLs are immutable. nginx's image finds its upstream's servers by name
+# (WG_UPSTREAM_NAME, docker/nginx/upstreams.sh) and keeps connections alive: give it a headless
+# Service (clusterIP: None) of these pods, whose name resolves to every ready pod (docs/deploy.md).
 apiVersion: v1
 kind: Service
 metadata:

@@ -27,7 +27,7 @@ RUN --mount=type=secret,id=hostca,required=false \
     if [ -s /run/secrets/hostca ]; then export PIP_CERT=/run/secrets/hostca; fi \
     && mkdir -p worldgen server \
     && touch worldgen/__init__.py server/__init__.py \
-    && /opt/venv/bin/pip install -q -c constraints.txt 'setuptools>=68' wheel '.[redis]' \
+    && /opt/venv/bin/pip install -q -c constraints.txt 'setuptools>=68' wheel . \
     && /opt/venv/bin/pip uninstall -q -y voxel-worldgen \
     && rm -rf worldgen server build ./*.egg-info
 COPY worldgen ./worldgen

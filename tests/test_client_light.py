@@ -148,7 +148,7 @@ def test_the_public_names_of_before_are_kept() -> None:
 
 def test_the_client_is_its_own_distribution() -> None:
     """clients/python packages voxel_client with numpy, httpx and websockets only; the main project no
-    longer packages it and keeps Redis an extra (dev includes it)."""
+    longer packages it, and needs no Redis package (server/core/resp.py is its client)."""
     client = tomllib.loads((ROOT / "clients/python/pyproject.toml").read_text())
     deps = client["project"]["dependencies"]
     assert sorted(d.split(">")[0].split("<")[0].split("=")[0] for d in deps) == ["httpx", "numpy", "websockets"]
@@ -156,8 +156,8 @@ def test_the_client_is_its_own_distribution() -> None:
     main = tomllib.loads((ROOT / "pyproject.toml").read_text())
     assert not any("voxel_client" in p for p in main["tool"]["setuptools"]["packages"]["find"]["include"])
     assert not any(d.startswith("redis") for d in main["project"]["dependencies"])
-    assert main["project"]["optional-dependencies"]["redis"] == ["redis>=5.0"]
-    assert "voxel-worldgen[redis]" in main["project"]["optional-dependencies"]["dev"]
+    assert "redis" not in main["project"]["optional-dependencies"]
+    assert "redis>=5.0" in main["project"]["optional-dependencies"]["dev"]  # for the tests only
     # What is installed here (scripts/bootstrap: -e clients/python) is that distribution.
     assert voxel_client.__file__ is not None
     assert Path(voxel_client.__file__).resolve().parent == ROOT / "clients/python/voxel_client"

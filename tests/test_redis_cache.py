@@ -20,6 +20,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import httpx
 import pytest
@@ -28,6 +29,7 @@ import zstandard
 from prometheus_client import CollectorRegistry
 from server_fixtures import RunningServer, free_port, start_server
 
+from server.core.resp import RedisError, RespClient, parse_url
 from server.core.shared_cache import (
     MAGIC,
     BreakerState,
@@ -602,3 +604,103 @@ def test_a_password_protected_redis_works_with_the_password_and_a_wrong_one_cost
         errors = sum(_metric(c, f'worldgen_shared_cache_errors_total{{op="{op}"}}') for op in ("get", "set"))
         assert errors == 2  # the threshold (the first get and the set after its build): then the breaker opened
         assert _metric(c, "worldgen_shared_cache_breaker_state") == 1
+
+
+# -- the RESP client (server/core/resp.py) against redis-server ----------------------------------
+def test_redis_urls_parse_to_their_targets() -> None:
+    t = parse_url("redis://:p%40ss@redis:6380/3")
+    assert (t.host, t.port, t.password, t.username, t.db) == ("redis", 6380, "p@ss", None, 3)
+    assert not t.tls and t.path is None
+    assert parse_url("rediss://user:pw@h").tls and parse_url("rediss://user:pw@h").username == "user"
+    assert parse_url("redis://127.0.0.1").port == 6379 and parse_url("redis://127.0.0.1").db == 0
+    u = parse_url("unix:///run/redis.sock?db=2&password=x")
+    assert (u.path, u.db, u.password, u.host) == ("/run/redis.sock", 2, "x", None)
+    for bad in ("http://redis:6379", "unix://", "redis://h:6379/x"):
+        with pytest.raises(ValueError):
+            parse_url(bad)
+
+
+def test_the_resp_client_pipelines_commands_and_parses_every_reply(redis_server: RedisServer) -> None:
+    big = os.urandom(3 * 1024 * 1024)  # arrives in many reads
+
+    async def run() -> None:
+        client = RespClient(redis_server.url)
+        try:
+            assert await client.execute(["SET", "big", big], ["GET", "big"], ["GET", "absent"]) == [b"OK", big, None]
+            assert await client.execute(["MGET", "big", "absent", "big"]) == [[big, None, big]]
+            assert await client.execute(["INCR", "n"], ["INCR", "n"], ["PING"]) == [1, 2, b"PONG"]
+            (error,) = await client.execute(["INCR", "big"])  # an error reply is a value, not a failure
+            assert isinstance(error, RedisError) and "not an integer" in str(error)
+            assert await client.execute(["RPUSH", "l", "a", "b"], ["LRANGE", "l", 0, -1]) == [2, [b"a", b"b"]]
+            # many callers at once share the connection; each gets its own replies, in order
+            replies = await asyncio.gather(*(client.execute(["SET", f"k{i}", i], ["GET", f"k{i}"]) for i in range(300)))
+            assert replies == [[b"OK", str(i).encode()] for i in range(300)]
+        finally:
+            await client.aclose()
+
+    asyncio.run(run())
+
+
+def test_the_resp_client_reconnects_after_redis_restarts_and_a_cancelled_call(redis_server: RedisServer) -> None:
+    async def run() -> None:
+        client = RespClient(redis_server.url, connect_timeout=0.5)
+        try:
+            assert await client.execute(["SET", "a", "1"]) == [b"OK"]
+            redis_server.kill()
+            with pytest.raises(ConnectionError):
+                await client.execute(["GET", "a"])
+            with pytest.raises((ConnectionError, OSError)):
+                await client.execute(["GET", "a"])  # refused: no server
+            redis_server.start()
+            assert await client.execute(["GET", "a"]) == [None]  # a new server, a new connection
+            redis_server.pause()
+            try:
+                with pytest.raises(TimeoutError):
+                    async with asyncio.timeout(0.2):
+                        await client.execute(["GET", "a"])
+            finally:
+                redis_server.resume()
+            # the cancelled command's reply can no longer be matched: the connection was dropped
+            assert await client.execute(["SET", "b", "2"], ["GET", "b"]) == [b"OK", b"2"]
+        finally:
+            await client.aclose()
+
+    asyncio.run(run())
+
+
+def test_the_resp_client_authenticates_and_selects_its_database(locked_redis: RedisServer) -> None:
+    password = quote(locked_redis.password or "", safe="")
+
+    async def run() -> None:
+        good = RespClient(f"redis://:{password}@127.0.0.1:{locked_redis.port}/3")
+        bad = RespClient(f"redis://:wrong@127.0.0.1:{locked_redis.port}/0")
+        none = RespClient(f"redis://127.0.0.1:{locked_redis.port}/0")
+        try:
+            assert await good.execute(["SET", "in3", "yes"]) == [b"OK"]
+            with pytest.raises(RedisError):
+                await bad.execute(["PING"])
+            (refused,) = await none.execute(["GET", "in3"])
+            assert isinstance(refused, RedisError) and "NOAUTH" in str(refused)
+        finally:
+            for c in (good, bad, none):
+                await c.aclose()
+
+    asyncio.run(run())
+    r = redis.Redis(host="127.0.0.1", port=locked_redis.port, password=locked_redis.password, db=3)
+    assert r.get("in3") == b"yes"
+
+
+def test_a_verified_value_that_does_not_decode_is_a_miss(redis_server: RedisServer) -> None:
+    async def run() -> None:
+        cache = _cache(redis_server)
+        r = redis_server.client()
+        try:
+            key = cache.key('"broken"')
+            r.set(key, tagged(derive_mac_key(MAC_KEY), key, b"not zstd at all", "zstd"))
+            assert await cache.get('"broken"') is None
+        finally:
+            await cache.close()
+        assert _value(cache, "worldgen_shared_cache_rejected_total", reason="corrupt") == 1
+        assert _value(cache, "worldgen_shared_cache_hits_total") == 0
+
+    asyncio.run(run())

@@ -16,9 +16,10 @@ pipeline of ``SET`` commands while the request is already answered; Redis keeps 
 (made by the worker that built it) rather than its identity bytes where that is smaller, so a
 replica sends a quarter of the bytes, and a hit for a zstd client needs no compression (identity is
 decompressed from it, ~1.5 GB/s); and the worker tags what Redis keeps (:meth:`SharedCache.sealing`),
-so the event loop never hashes a body it stores. redis-py runs without hiredis: its C packer copies
-each large value into the command (with it, a look-up and a store cost 100-117 us of CPU, without
-68-75 us: 45 KB values, 16 at a time).
+so the event loop never hashes a body it stores. The client is the project's own small one
+(:mod:`server.core.resp`): with redis-py's asyncio client a one-key MGET cost 165 us of CPU and a
+one-SET pipeline 272 us, and under a closed loop of cold chunks look-ups and stores mostly go one
+at a time.
 
 Redis is an optimisation, never a dependency: every call is bounded by a short timeout (default
 100 ms, no retries), any failure is counted and treated as a miss, and a circuit breaker skips Redis
@@ -39,8 +40,9 @@ Integrity: Redis is shared, so a replica never trusts what it reads there. Every
 ``MAGIC || tag || coding || body`` where ``coding`` is one byte (``i`` identity, ``z`` zstd) and
 ``tag`` is a keyed BLAKE2b-256 MAC over the Redis key (length-prefixed), the coding and the body,
 with a key the replicas share (``WORLDGEN_REDIS_MAC_KEY`` / ``..._FILE``). A value whose tag does
-not verify (``reason="mac"``: written by someone without the key, or under another key) or that
-has no tag (``reason="untagged"``: a stray or foreign write, or an older replica's format) is a
+not verify (``reason="mac"``: written by someone without the key, or under another key), that
+has no tag (``reason="untagged"``: a stray or foreign write, or an older replica's format) or whose
+verified body does not decode (``reason="corrupt"``: an unknown coding, broken zstd) is a
 miss: counted in ``worldgen_shared_cache_rejected_total{reason}`` (and in ``..._misses_total``),
 logged as one WARNING with the key at most every ``warn_interval`` seconds (a poisoned Redis cannot
 flood the log), and the chunk is built and its right value stored over the bad one. Each value
@@ -67,6 +69,7 @@ from typing import Any, TypeVar
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
 from server.codings import Variants
+from server.core.resp import Arg, RedisError, RespClient
 from server.seal import CODING_BYTES, HEADER_BYTES, MAGIC, derive_mac_key, seal, tag, tagged
 
 __all__ = ["BreakerState", "CircuitBreaker", "SharedCache", "SharedCacheMetrics", "derive_mac_key", "tagged"]
@@ -77,7 +80,8 @@ T = TypeVar("T")
 
 _IDENTITY, _ZSTD = CODING_BYTES["identity"], CODING_BYTES["zstd"]
 _HEADER = HEADER_BYTES
-REJECT_REASONS = ("untagged", "mac")
+REJECT_REASONS = ("untagged", "mac", "corrupt")
+_WHY = {"untagged": "no tag", "mac": "its MAC does not verify", "corrupt": "its body does not decode"}
 
 _BUCKETS = (0.0002, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25)
 
@@ -190,7 +194,7 @@ class SharedCacheMetrics:
 
 
 class SharedCache:
-    """Bodies by ETag in Redis (redis-py asyncio client), bounded in time, behind a circuit breaker,
+    """Bodies by ETag in Redis (:class:`~server.core.resp.RespClient`), bounded in time, behind a circuit breaker,
     each value tagged with a keyed MAC over its key and body and verified on every read."""
 
     def __init__(
@@ -205,7 +209,6 @@ class SharedCache:
         prefix: str = "worldgen:mac2:",
         max_queued_bytes: int = 64 * 1024 * 1024,
         metrics: SharedCacheMetrics | None = None,
-        client: Any = None,
         mac_key: bytes | str | None = None,
         warn_interval: float = 60.0,
         clock: Callable[[], float] = time.monotonic,
@@ -233,25 +236,8 @@ class SharedCache:
         self.breaker = CircuitBreaker(failure_threshold, cooldown)
         self.metrics = metrics if metrics is not None else SharedCacheMetrics(CollectorRegistry())
         self.metrics.breaker_state.set_function(lambda: float(self.breaker.state))
-        if client is None:
-            try:  # the optional extra: only a service with a shared cache needs it
-                import redis.asyncio as aioredis
-                from redis.asyncio.retry import Retry
-                from redis.backoff import NoBackoff
-            except ImportError as exc:
-                raise RuntimeError(
-                    "WORLDGEN_REDIS_URL is set but redis is not installed: pip install 'voxel-worldgen[redis]'"
-                ) from exc
-
-            client = aioredis.Redis.from_url(
-                url,
-                socket_timeout=timeout,
-                socket_connect_timeout=timeout,
-                retry=Retry(NoBackoff(), 0),  # no retries: a miss is cheaper than waiting
-                health_check_interval=0,
-                max_connections=64,
-            )
-        self._client = client
+        # No retries anywhere: a miss is cheaper than waiting. The timeout bounds each call (_call).
+        self._client = RespClient(url, connect_timeout=timeout)
         self.max_queued_bytes = max_queued_bytes
         self._lookups: dict[str, asyncio.Future[tuple[bool, bytes | None]]] = {}
         self._lookup_task: asyncio.Task[None] | None = None
@@ -324,15 +310,15 @@ class SharedCache:
             while self._lookups:
                 batch, self._lookups = self._lookups, {}
                 keys = list(batch)
-                ok, values = await self._call("get", functools.partial(self._client.mget, keys))
-                for key, found in zip(keys, values if ok and values is not None else [None] * len(keys), strict=True):
+                ok, values = await self._call("get", functools.partial(self._mget, keys))
+                for key, value in zip(keys, values if ok and values is not None else [None] * len(keys), strict=True):
                     if not batch[key].done():
-                        batch[key].set_result((ok, found))
+                        batch[key].set_result((ok, value))
         finally:
             self._lookup_task = None
-            for found in self._lookups.values():  # cancelled (shutdown): the rest are misses
-                if not found.done():
-                    found.set_result((False, None))
+            for waiter in self._lookups.values():  # cancelled (shutdown): the rest are misses
+                if not waiter.done():
+                    waiter.set_result((False, None))
 
     def _open(self, key: str, value: bytes) -> tuple[bytes, Variants] | None:
         """The body of a value read from Redis, or None (a miss) if it does not verify."""
@@ -344,11 +330,19 @@ class SharedCache:
         if not hmac.compare_digest(view[len(MAGIC) : _HEADER - 1], tag(self._mac_key, key, coding, payload)):
             self._reject(key, "mac")
             return None
+        if coding == _IDENTITY:
+            self.metrics.hits.inc()
+            return bytes(payload), ()
+        zstd = bytes(payload)
+        try:  # a verified value comes from a replica; one that does not decode is still a miss, never a 500
+            if coding != _ZSTD:
+                raise ValueError(f"unknown coding {bytes(coding)!r}")
+            data: bytes = self._decompressor().decompress(zstd, max_output_size=self.max_body_bytes)
+        except Exception:
+            self._reject(key, "corrupt")
+            return None
         self.metrics.hits.inc()
-        if coding == _ZSTD:
-            zstd = bytes(payload)
-            return self._decompressor().decompress(zstd), (("zstd", zstd),)
-        return bytes(payload), ()
+        return data, (("zstd", zstd),)
 
     def _decompressor(self) -> Any:
         if self._zstd is None:
@@ -371,7 +365,7 @@ class SharedCache:
             "shared cache: rejected the value under %r (%s: %s)%s; treated as a miss, the body is rebuilt",
             key,
             reason,
-            "no tag" if reason == "untagged" else "its MAC does not verify",
+            _WHY[reason],
             more,
         )
 
@@ -440,11 +434,19 @@ class SharedCache:
                     done.set_result(False)
             self._writing, self._stores, self._queued_bytes = {}, {}, 0
 
-    async def _pipeline(self) -> Any:
-        async with self._client.pipeline(transaction=False) as pipe:
-            for key, (value, _) in self._writing.items():
-                pipe.set(key, value, ex=self.ttl)
-            return await pipe.execute()
+    async def _mget(self, keys: list[str]) -> list[bytes | None]:
+        (reply,) = await self._client.execute(["MGET", *keys])
+        if not isinstance(reply, list) or len(reply) != len(keys):
+            raise reply if isinstance(reply, RedisError) else RedisError(f"MGET answered {reply!r}")
+        return [value if isinstance(value, bytes) else None for value in reply]
+
+    async def _pipeline(self) -> None:
+        ttl = self.ttl
+        commands: list[list[Arg]] = [["SET", key, value, "EX", ttl] for key, (value, _) in self._writing.items()]
+        replies = await self._client.execute(*commands)
+        for reply in replies:
+            if reply != b"OK":
+                raise reply if isinstance(reply, RedisError) else RedisError(f"SET answered {reply!r}")
 
     async def drain(self, timeout: float = 1.0) -> None:
         """Wait (at most ``timeout`` s) for the queued stores to be written (at shutdown)."""
@@ -454,7 +456,7 @@ class SharedCache:
                 await asyncio.wait_for(asyncio.shield(task), timeout)
 
     async def ping(self) -> bool:
-        ok, _ = await self._call("ping", self._client.ping)
+        ok, _ = await self._call("ping", functools.partial(self._client.execute, ["PING"]))
         return ok
 
     async def close(self) -> None:

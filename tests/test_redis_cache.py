@@ -406,7 +406,9 @@ def test_requests_are_served_while_redis_is_stalled(
     finally:
         redis_server.resume()
     errors = sum(_metric(a, f'worldgen_shared_cache_errors_total{{op="{op}"}}') for op in ("get", "set"))
-    assert errors == 3  # the threshold: timeouts of gets and of the sets after builds
+    # the threshold (timeouts of gets and of the stores after builds), and a store that was already
+    # waiting for Redis when the breaker opened
+    assert 3 <= errors <= 4
     assert _metric(a, "worldgen_shared_cache_breaker_state") == 1
 
 

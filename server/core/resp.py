@@ -183,7 +183,11 @@ class RespClient:
         loop = asyncio.get_running_loop()
         waiters = [loop.create_future() for _ in commands]
         protocol.waiting.extend(waiters)
-        protocol.transport.writelines([part for command in commands for part in _encode(command)])
+        parts = [part for command in commands for part in _encode(command)]
+        if sum(map(len, parts)) <= 16384:  # small: one buffer (writelines of many small parts costs more)
+            protocol.transport.write(b"".join(parts))
+        else:  # large values are written from their own buffers, not copied
+            protocol.transport.writelines(parts)
         try:
             return [await waiter for waiter in waiters]
         except asyncio.CancelledError:

@@ -208,6 +208,7 @@ class SharedCache:
         cooldown: float = 10.0,
         prefix: str = "worldgen:mac2:",
         max_queued_bytes: int = 64 * 1024 * 1024,
+        store_delay: float = 0.005,
         metrics: SharedCacheMetrics | None = None,
         mac_key: bytes | str | None = None,
         warn_interval: float = 60.0,
@@ -239,7 +240,10 @@ class SharedCache:
         # No retries anywhere: a miss is cheaper than waiting. The timeout bounds each call (_call).
         self._client = RespClient(url, connect_timeout=timeout)
         self.max_queued_bytes = max_queued_bytes
-        self._lookups: dict[str, asyncio.Future[tuple[bool, bytes | None]]] = {}
+        self.store_delay = store_delay
+        self._lookups: dict[str, list[asyncio.Future[tuple[bool, bytes | None]]]] = {}
+        """The look-ups of the next MGET: each key's waiters (one future each, so one that is
+        cancelled leaves the others waiting)."""
         self._lookup_task: asyncio.Task[None] | None = None
         self._stores: dict[str, tuple[bytes, asyncio.Future[bool]]] = {}
         """Values queued for the next pipeline, by Redis key."""
@@ -249,6 +253,10 @@ class SharedCache:
         self._store_task: asyncio.Task[None] | None = None
         self._zstd: Any = None
         self._loop: asyncio.AbstractEventLoop | None = None
+        # each call's metric children, looked up once (labels() costs microseconds a call)
+        self._per_op = {
+            op: (self.metrics.seconds.labels(op), self.metrics.round_trips.labels(op)) for op in ("get", "set", "ping")
+        }
 
     def key(self, etag: str) -> str:
         return self.prefix + etag
@@ -280,8 +288,9 @@ class SharedCache:
                 )
             return False, None
         self.breaker.success()
-        self.metrics.seconds.labels(op).observe(time.perf_counter() - start)
-        self.metrics.round_trips.labels(op).inc()
+        latency, count = self._per_op[op]
+        latency.observe(time.perf_counter() - start)
+        count.inc()
         return True, result
 
     # -- look-ups: one MGET for every look-up of one event-loop turn ------------------------------
@@ -290,13 +299,16 @@ class SharedCache:
         (absent, refused, Redis failed, or breaker open). The look-ups made in one turn of the
         event loop share one round trip (MGET)."""
         key = self.key(etag)
-        found = self._lookups.get(key)
-        if found is None:
-            loop = self._running_loop()
-            found = self._lookups[key] = loop.create_future()
-            if self._lookup_task is None:  # runs after the look-ups made in this turn have queued up
-                self._lookup_task = loop.create_task(self._lookup())
-        ok, value = await asyncio.shield(found)
+        loop = self._running_loop()
+        waiter: asyncio.Future[tuple[bool, bytes | None]] = loop.create_future()
+        waiters = self._lookups.get(key)
+        if waiters is None:
+            self._lookups[key] = [waiter]
+        else:
+            waiters.append(waiter)
+        if self._lookup_task is None:  # runs after the look-ups made in this turn have queued up
+            self._lookup_task = loop.create_task(self._lookup())
+        ok, value = await waiter
         if not ok:
             self.metrics.degraded.inc()
             return None
@@ -312,13 +324,15 @@ class SharedCache:
                 keys = list(batch)
                 ok, values = await self._call("get", functools.partial(self._mget, keys))
                 for key, value in zip(keys, values if ok and values is not None else [None] * len(keys), strict=True):
-                    if not batch[key].done():
-                        batch[key].set_result((ok, value))
+                    for waiter in batch[key]:
+                        if not waiter.done():
+                            waiter.set_result((ok, value))
         finally:
             self._lookup_task = None
-            for waiter in self._lookups.values():  # cancelled (shutdown): the rest are misses
-                if not waiter.done():
-                    waiter.set_result((False, None))
+            for waiters in self._lookups.values():  # cancelled (shutdown): the rest are misses
+                for waiter in waiters:
+                    if not waiter.done():
+                        waiter.set_result((False, None))
 
     def _open(self, key: str, value: bytes) -> tuple[bytes, Variants] | None:
         """The body of a value read from Redis, or None (a miss) if it does not verify."""
@@ -417,6 +431,9 @@ class SharedCache:
 
     async def _store(self) -> None:
         try:
+            # Off the request's path, a store may wait a little: the stores of the next few
+            # milliseconds of builds go out in the same pipeline (one write and one read for all).
+            await asyncio.sleep(self.store_delay)
             while self._stores:
                 self._writing, self._stores = self._stores, {}
                 ok, _ = await self._call("set", self._pipeline)

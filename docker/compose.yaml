@@ -59,7 +59,7 @@ services:
       - ./nginx.conf:/etc/nginx/nginx.conf:ro
     read_only: true
     tmpfs:
-      - /tmp:size=2200m   # pid, temp files and the proxy cache (max_size 2g)
+      - /tmp:size=2200m   # pid, temp files and the proxy cache (max_size 1800m)
     cap_drop: [ALL]
     security_opt: ["no-new-privileges:true"]
     restart: unless-stopped

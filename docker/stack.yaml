@@ -83,7 +83,7 @@ services:
         target: /etc/nginx/nginx.conf
     read_only: true
     volumes:
-      - type: tmpfs   # pid, temp files and the proxy cache (max_size 2g)
+      - type: tmpfs   # pid, temp files and the proxy cache (max_size 1800m)
         target: /tmp
         tmpfs:
           size: 2306867200

@@ -29,10 +29,10 @@ def _world(seed: str) -> worldgen.World:
 
 
 def library_mesh(
-    seed: str, coord: ChunkCoord, layout: str = "compact", ao: int = 4, mesher: str = "culled"
+    seed: str, coord: ChunkCoord, layout: str = "compact", ao: int = 4, mesher: str = "culled", format: int = 2
 ) -> bytes:
     """What the library itself returns for this chunk (the reference for byte identity)."""
-    return _world(seed).chunk_mesh(*coord, layout=layout, ao=ao, mesher=mesher)
+    return _world(seed).chunk_mesh(*coord, layout=layout, ao=ao, mesher=mesher, format=format)
 
 
 def stream_coords(body: bytes) -> list[tuple[ChunkCoord, bytes]]:

@@ -110,7 +110,7 @@ def test_info_blocks_column(server: RunningServer) -> None:
     with Client(server.url, SEED) as client:
         info = client.info()
         assert info["chunk_size"] == 32
-        assert info["versions"]["wire_format"] == 1
+        assert info["versions"]["wire_format"] == 2 and info["versions"]["wire_formats"] == [1, 2]
         blocks = client.blocks()
         # The client's BlockInfo / ColumnInfo are its own classes with the library's fields.
         assert [dataclasses.astuple(b) for b in blocks] == [dataclasses.astuple(b) for b in BLOCKS]

@@ -101,6 +101,9 @@ def test_the_vocabulary_is_the_librarys() -> None:
     assert wire.FORMAT_VERSION == worldgen.wire.FORMAT_VERSION
     assert wire.COMPACT_VERTEX == worldgen.wire.COMPACT_VERTEX
     assert wire.STANDARD_VERTEX == worldgen.wire.STANDARD_VERTEX
+    assert wire.STANDARD_VERTEX_V1 == worldgen.wire.STANDARD_VERTEX_V1
+    assert wire.FORMATS == opts.FORMATS
+    assert wire.NO_TILE == worldgen.blocks.NO_TILE
     assert (wire.MESH_HEADER_SIZE, wire.VOXEL_HEADER_SIZE, wire.FRAME_HEADER_SIZE) == (
         worldgen.wire.MESH_HEADER_SIZE,
         worldgen.wire.VOXEL_HEADER_SIZE,

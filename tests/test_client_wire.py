@@ -1,8 +1,9 @@
 """The client's own wire decoder (voxel_client.wire, numpy only) against the library's (worldgen.wire).
 
-* the golden payloads (tests/golden/) decode to the same arrays and header values;
+* the golden payloads (tests/golden/, wire formats v1 and v2) decode to the same arrays and header values;
 * many generated payloads (random scenes, synthetic terrain, real terrain, both layouts, both AO
-  modes, both meshers, uint16 and uint32 indices, voxels with every padding) decode the same;
+  modes, both meshers, both wire formats, uint16 and uint32 indices, voxels with every padding)
+  decode the same;
 * malformed payloads (the cases of tests/test_wire_decode_errors.py, and fuzzed edits and cuts of
   valid payloads) are refused by both with the same field and message, or accepted by both alike;
 * the memory bound of docs/reliability.md ("payload decoding memory <= 4 x input + 1 MiB") holds for
@@ -35,6 +36,7 @@ from worldgen.meshing import mesh_chunk
 GOLDEN = Path(__file__).parent / "golden"
 COORD = (5, -1, -3)  # the goldens' chunk (tests/test_wire_golden.py)
 OPTIONS = [(lay, ao, mesher) for lay in ("compact", "standard") for ao in (4, 3) for mesher in ("culled", "greedy")]
+FORMATS = (2, 1)
 Decoder = Callable[[bytes], Any]
 
 
@@ -61,6 +63,8 @@ def assert_same_mesh(got: vc.DecodedMesh, want: wg.DecodedMesh) -> None:
         assert np.array_equal(g.positions(), w.positions())
         assert np.array_equal(g.ao_packed(), w.ao_packed())
         assert np.array_equal(g.block(), w.block())
+        for gv, wv in ((g.face(), w.face()), (g.tile(), w.tile())):
+            assert (gv is None and wv is None) or (gv is not None and wv is not None and np.array_equal(gv, wv))
         if g.vertices.dtype == vc.COMPACT_VERTEX:
             gf, wf = vc.unpack_compact(g.vertices), wg.unpack_compact(w.vertices)
             assert gf.keys() == wf.keys()
@@ -151,7 +155,7 @@ def test_goldens_decode_as_the_library_does(name: str) -> None:
     assert assert_same_outcome(kind, data) == "ok"
     if kind == "mesh":
         mesh = vc.decode_mesh(data)
-        assert mesh.coord == COORD and mesh.format_version == 1
+        assert mesh.coord == COORD and mesh.format_version == (2 if "_v2." in name else 1)
         assert mesh.layout == ("standard" if "standard" in name else "compact")
         assert mesh.ao == (3 if "ao3" in name else 4)
         assert mesh.mesher == ("greedy" if "greedy" in name else "culled")
@@ -160,6 +164,7 @@ def test_goldens_decode_as_the_library_does(name: str) -> None:
     elif kind == "voxels":
         vox = vc.decode_voxels(data)
         assert vox.coord == COORD and vox.padding == 1 and vox.blocks.shape == (34, 34, 34)
+        assert vox.format_version == (2 if "_v2." in name else 1)
     else:
         frames = list(vc.decode_frames(data))
         assert [f.kind for f in frames] == [vc.FrameKind.MESH, vc.FrameKind.VOXELS]
@@ -170,7 +175,12 @@ def test_goldens_decode_as_the_library_does(name: str) -> None:
 
 def test_single_voxel_golden_by_hand() -> None:
     """Independent of the library: one stone voxel is 6 quads, 24 vertices, 36 uint16 indices."""
-    for name, dtype in (("single_compact.vxwm", vc.COMPACT_VERTEX), ("single_standard.vxwm", vc.STANDARD_VERTEX)):
+    for name, dtype in (
+        ("single_compact.vxwm", vc.COMPACT_VERTEX),
+        ("single_standard.vxwm", vc.STANDARD_VERTEX_V1),
+        ("single_compact_v2.vxwm", vc.COMPACT_VERTEX),
+        ("single_standard_v2.vxwm", vc.STANDARD_VERTEX),
+    ):
         mesh = vc.decode_mesh((GOLDEN / name).read_bytes())
         assert (len(mesh.opaque), len(mesh.cutout), len(mesh.translucent)) == (6, 0, 0)
         assert mesh.opaque.vertices.dtype == dtype and mesh.opaque.indices.dtype == np.uint16
@@ -179,6 +189,14 @@ def test_single_voxel_golden_by_hand() -> None:
         assert pos.min() == 4 and pos.max() == 5  # local cell (4, 4, 4)
         assert set(mesh.opaque.block().tolist()) == {1}
         assert set(mesh.opaque.ao_packed().tolist()) == {0xFF}
+        face = mesh.opaque.face()
+        if dtype == vc.STANDARD_VERTEX_V1:
+            assert face is None
+        else:
+            assert face is not None and face.tolist() == [f for f in range(6) for _ in range(4)]
+        tile = mesh.opaque.tile()
+        # Stone's one tile (0) on every face; only the v2 standard vertex carries it.
+        assert (tile is None) if dtype != vc.STANDARD_VERTEX else (tile is not None and set(tile.tolist()) == {0})
 
 
 # -- generated payloads ----------------------------------------------------------------------------
@@ -188,13 +206,18 @@ BLOCK_IDS = tuple(b.id for b in BLOCKS if b.id)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 2**32 - 1), density=st.floats(0.01, 0.9), opt=st.sampled_from(OPTIONS))
-def test_random_scenes_decode_alike(seed: int, density: float, opt: tuple[str, int, str]) -> None:
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    density=st.floats(0.01, 0.9),
+    opt=st.sampled_from(OPTIONS),
+    fmt=st.sampled_from(FORMATS),
+)
+def test_random_scenes_decode_alike(seed: int, density: float, opt: tuple[str, int, str], fmt: int) -> None:
     layout, ao, mesher = opt
     rng = np.random.default_rng(seed)
     padded = random_padded(rng, BLOCK_IDS, density)
     coord = (int(rng.integers(-937_500, 937_500)), int(rng.integers(-32, 32)), int(rng.integers(-937_500, 937_500)))
-    payload = wg.encode_mesh(mesh_chunk(padded, ao=ao, mesher=mesher), coord, layout=layout)
+    payload = wg.encode_mesh(mesh_chunk(padded, ao=ao, mesher=mesher), coord, layout=layout, format=fmt)
     assert assert_same_outcome("mesh", payload) == "ok"
     assert assert_same_outcome("mesh", with_wide_indices(payload)) == "ok"
     assert vc.decode_mesh(with_wide_indices(payload)).opaque.indices.dtype == np.uint32
@@ -202,33 +225,38 @@ def test_random_scenes_decode_alike(seed: int, density: float, opt: tuple[str, i
     for padding in (0, 1, int(rng.integers(2, 17))):
         edge = 32 + 2 * padding
         blocks = np.where(rng.random((edge,) * 3) < density, rng.choice(np.array(BLOCK_IDS, np.uint8), (edge,) * 3), 0)
-        voxels = wg.encode_voxels(blocks.astype(np.uint8), coord, padding=padding)
+        voxels = wg.encode_voxels(blocks.astype(np.uint8), coord, padding=padding, format=fmt)
         assert assert_same_outcome("voxels", voxels) == "ok"
         frames += wg.encode_frame(coord, voxels, "voxels")
     assert assert_same_outcome("frames", frames) == "ok"
 
 
+@pytest.mark.parametrize("fmt", FORMATS)
 @pytest.mark.parametrize("opt", OPTIONS, ids=lambda o: "-".join(map(str, o)))
-def test_synthetic_terrain_decodes_alike(opt: tuple[str, int, str]) -> None:
+def test_synthetic_terrain_decodes_alike(opt: tuple[str, int, str], fmt: int) -> None:
     layout, ao, mesher = opt
     for cx, cy, cz in ((0, 0, 0), (1, 0, -1), (-2, 0, 3)):
         mesh = mesh_chunk(synthetic_padded(cx, cy, cz), ao=ao, mesher=mesher)
-        payload = wg.encode_mesh(mesh, (cx, cy, cz), layout=layout)
+        payload = wg.encode_mesh(mesh, (cx, cy, cz), layout=layout, format=fmt)
         assert assert_same_outcome("mesh", payload) == "ok"
 
 
 def test_real_terrain_decodes_alike(world: World) -> None:
     for coord in ((0, 2, 0), (3, 1, -2), (0, -1, 0)):
-        for layout, ao, mesher in OPTIONS:
-            assert assert_same_outcome("mesh", world.chunk_mesh(*coord, layout=layout, ao=ao, mesher=mesher)) == "ok"
-        for padding in (0, 1):
-            assert assert_same_outcome("voxels", world.chunk_voxels_encoded(*coord, padding=padding)) == "ok"
+        for fmt in FORMATS:
+            for layout, ao, mesher in OPTIONS:
+                payload = world.chunk_mesh(*coord, layout=layout, ao=ao, mesher=mesher, format=fmt)
+                assert assert_same_outcome("mesh", payload) == "ok"
+            for padding in (0, 1):
+                payload = world.chunk_voxels_encoded(*coord, padding=padding, format=fmt)
+                assert assert_same_outcome("voxels", payload) == "ok"
 
 
+@pytest.mark.parametrize("fmt", FORMATS)
 @pytest.mark.parametrize("layout", ["compact", "standard"])
-def test_uint32_indices_decode_alike(layout: str) -> None:
+def test_uint32_indices_decode_alike(layout: str, fmt: int) -> None:
     """The 3D checkerboard: 98,304 quads, more than 65,536 vertices, so the encoder writes uint32."""
-    payload = wg.encode_mesh(mesh_chunk(checkerboard()), (0, 0, 0), layout=layout)
+    payload = wg.encode_mesh(mesh_chunk(checkerboard()), (0, 0, 0), layout=layout, format=fmt)
     mesh = vc.decode_mesh(payload)
     assert mesh.opaque.indices.dtype == np.uint32 and len(mesh.opaque) == 98_304
     assert assert_same_outcome("mesh", payload) == "ok"
@@ -259,6 +287,9 @@ _SMALL[5:8, 5:7, 5:9] = 1
 _SMALL[6, 7, 6] = 12
 _SMALL[9, 5, 5] = 10
 MESH = {layout: wg.encode_mesh(mesh_chunk(_SMALL), (1, 2, 3), layout=layout) for layout in ("compact", "standard")}
+MESH_V1 = {
+    layout: wg.encode_mesh(mesh_chunk(_SMALL), (1, 2, 3), layout=layout, format=1) for layout in ("compact", "standard")
+}
 VOXELS = wg.encode_voxels(synthetic_padded(0, 0, 0), (1, 2, 3), padding=1)
 FRAMES = wg.encode_frame((1, 2, 3), MESH["compact"], "mesh") + wg.encode_frame((1, 2, 3), VOXELS, "voxels")
 
@@ -272,13 +303,18 @@ def patched(data: bytes, offset: int, fmt: str, *values: float) -> bytes:
 def test_mesh_errors_name_the_same_field() -> None:
     """The cases of tests/test_wire_decode_errors.py, through both decoders."""
     m, s = MESH["compact"], MESH["standard"]
+    s1 = MESH_V1["standard"]
     total = len(m)
     voff, ioff = struct.unpack_from("<II", m, 40)
     voff_s = struct.unpack_from("<I", s, 40)[0]
     cases = [
         (m[:50], "header"),
         (b"XXXX" + m[4:], "magic"),
-        (patched(m, 4, "<H", 2), "format_version"),
+        (patched(m, 4, "<H", 3), "format_version"),
+        (patched(m, 4, "<H", 0), "format_version"),
+        (patched(s, 4, "<H", 1), "vertex_stride"),  # a v2 standard payload labelled v1
+        (patched(s1, 4, "<H", 2), "vertex_stride"),
+        (patched(s, 27, "<B", 20), "vertex_stride"),
         (patched(m, 6, "<H", 96), "header_size"),
         (patched(m, 24, "<B", 2), "layout"),
         (patched(m, 25, "<B", 2), "ao"),
@@ -302,6 +338,13 @@ def test_mesh_errors_name_the_same_field() -> None:
         (patched(s, voff_s, "<f", 40.0), "opaque.vertices"),
         (patched(s, voff_s, "<f", -1.0), "opaque.vertices"),
         (patched(s, voff_s + 12, "<e", float("inf")), "opaque.vertices"),  # a uv half
+        (patched(s, voff_s + 20, "<e", 6.0), "opaque.vertices"),  # face 6
+        (patched(s, voff_s + 20, "<e", 1.5), "opaque.vertices"),  # face not an integer
+        (patched(s, voff_s + 20, "<e", float("nan")), "opaque.vertices"),
+        (patched(s, voff_s + 22, "<e", -2.0), "opaque.vertices"),  # tile below -1
+        (patched(s, voff_s + 22, "<e", 2048.0), "opaque.vertices"),  # tile above 2047
+        (patched(s, voff_s + 22, "<e", float("inf")), "opaque.vertices"),
+        (patched(s1, struct.unpack_from("<I", s1, 40)[0], "<f", 40.0), "opaque.vertices"),
     ]
     for data, field in cases:
         assert assert_same_outcome("mesh", data) == field, field

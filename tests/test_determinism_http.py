@@ -1,11 +1,13 @@
 """Determinism at scale: a golden set of 160 chunk meshes (5 seeds, far and near coordinates, both
 layouts, both AO modes, both meshers) fetched over HTTP from two separate ``worldgen serve``
 processes, and again from one of them after a restart, hash identically, equal the library's own
-``World(seed).chunk_mesh`` and equal the SHA-256s pinned below.
+``World(seed).chunk_mesh`` and equal the SHA-256s pinned below, in wire format v2 (the default) and
+v1 (``format=1``: the library's for all 160, over HTTP for a quarter of them).
 
-The pins belong to (GENERATOR_VERSION, FORMAT_VERSION) = PINNED_VERSIONS: any change of output fails
-this test until the generator or wire format version is bumped (which changes every ETag, so caches
-stay correct) and the pins are regenerated with ``.venv/bin/python tests/test_determinism_http.py``.
+The pins belong to (GENERATOR_VERSION, FORMAT_VERSION) = PINNED_VERSIONS (v1's to PINNED_V1_VERSIONS):
+any change of output fails this test until the generator or wire format version is bumped (which
+changes every ETag, so caches stay correct) and the pins are regenerated with
+``.venv/bin/python tests/test_determinism_http.py``.
 The same check across two replicas of the compose stack and a swarm is in tests/test_docker_deploy.py.
 """
 
@@ -63,17 +65,21 @@ def key(e: Entry) -> str:
     return f"{seed}/{cx}/{cy}/{cz}/{layout}/{ao}/{mesher}"
 
 
-def library_hashes(entries: list[Entry]) -> dict[str, str]:
+def library_hashes(entries: list[Entry], fmt: int = FORMAT_VERSION) -> dict[str, str]:
     worlds = {s: World(seed_to_int(s)) for s in SEEDS}
     return {
-        key(e): hashlib.sha256(worlds[e[0]].chunk_mesh(*e[1], layout=e[2], ao=e[3], mesher=e[4])).hexdigest()
+        key(e): hashlib.sha256(
+            worlds[e[0]].chunk_mesh(*e[1], layout=e[2], ao=e[3], mesher=e[4], format=fmt)
+        ).hexdigest()
         for e in entries
     }
 
 
 # fmt: off
-PINNED_VERSIONS = (1, 1)
-PINNED: dict[str, str] = {
+# Wire format v1 (format=1, still served): the bytes of every server before v2. They change only with
+# GENERATOR_VERSION.
+PINNED_V1_VERSIONS = (1, 1)
+PINNED_V1: dict[str, str] = {
     "golden/0/0/0/compact/4/culled": "c4935434c3fd835c73812d31a423aa03a47c2b185a766febcb26718b46d024db",
     "golden/937499/0/-937500/compact/4/culled": "42e1e06e1d41c7c77c3029cfd6bd8b633170a825287130b95396044444dc3b99",
     "golden/-937500/31/937499/compact/4/culled": "f5e44eb3bd16d4534af3c102ce04459af98a20b5bebf21f9e422ac3b2fcf6403",
@@ -235,6 +241,169 @@ PINNED: dict[str, str] = {
     "9223372036854775807/6/2/-31/compact/3/culled": "04a8ddd3f01d2d7aa539744b7ec75d4b2b482974aec54e0f88259bd69184fdf8",
     "9223372036854775807/-18/1/-11/standard/3/greedy": "bd64dd4f9c949a53bc96528109fb932f8a0f606f4ddd8fde11dc7af924502b43",
 }
+PINNED_VERSIONS = (1, 2)
+PINNED: dict[str, str] = {
+    "golden/0/0/0/compact/4/culled": "714c2da0dfa6ae34ad067637252abfbbf947f37ed1abffe2fe3a08490e2a57ed",
+    "golden/937499/0/-937500/compact/4/culled": "0ed2c93e2128555ce574377d7f76c6a8baa70ea419d911ec27fa3ffce01e530d",
+    "golden/-937500/31/937499/compact/4/culled": "f32dadf78955a31fe6002a0b754012fbc4d0bca328dc9880e482e7c140454a1a",
+    "golden/5/-32/-5/compact/4/culled": "d8764b88f7f2ed1c6316753c09f75e9dbe51a4245a063923c9b862ee58e669b0",
+    "golden/-219948/-3/-785918/compact/4/culled": "7e7e5c582ad363f2079a9a811b3370edde764e98e09b6cf59e8f49c2442bd1d7",
+    "golden/499803/0/-766791/compact/4/culled": "ee0ded6783e4cb5759b0386c755ae36fabb3a09a11d83dcbccdd9f5d00b14dee",
+    "golden/-33/-3/30/compact/4/culled": "170becdccb4d51ba9a2612ef5a2cf7a340da19f68d6da0858895b552424a53c8",
+    "golden/-26/2/38/compact/4/culled": "310c7849c4744d782461b8243fce7acd7b669ee150145ab457749b62fd579d3d",
+    "golden/33/1/-36/compact/4/culled": "a7b82e2b0a829518dbd369a7219f466a06eca33ab416818592a36ec1626300bb",
+    "golden/-32/-2/-19/compact/4/culled": "7b0cbcd1ff4874084ca3c532d13f30e2b8f14fbcb460208db22ccacdb19060d0",
+    "golden/473490/1/708343/compact/4/culled": "4a124c8ffec1a9f59a112872af9d991d8df535071f2d9201a9ed291962b201fa",
+    "golden/-33/3/-13/compact/4/culled": "67ee4585e7e5236af520cbfe54fe4ffe59a9834f47ed87dfa8edc9d45acb2e5a",
+    "golden/395836/0/-706077/compact/4/culled": "5eefdb2906c7176482ef75d90e065130c31570dc9de549e02a5fd6300e74b415",
+    "golden/38/-1/-13/compact/4/culled": "f5d63641a423bee753d0c3203277675275ca9c1567a4f9db7842e02db10b24bd",
+    "golden/-3/0/-34/compact/4/culled": "cf5de7a8923143de719aa5072fb3c158b22b03cb7fe4a21607d592cb78c9a335",
+    "golden/8/3/-14/compact/4/culled": "9db361a98d1a54fc24119cae830da267b08c1efc8e2b70d80d64e8027f61308d",
+    "golden/3/-1/39/compact/4/culled": "60cc970d6b5d09193cc1cc7681c2ee6e5f237f27ac671a9346fc149672ea1e20",
+    "golden/586170/1/533994/compact/4/culled": "e866dc379b4bf83f68f9f9785fcec2c501a7a9e9638ac242bc0b8225cfcbd918",
+    "golden/-25/0/29/compact/4/culled": "2cc12c63535cb81b961121d7d8fd05f7d50a8c1af55c8b037fe824da3a31823b",
+    "golden/6/2/4/compact/4/culled": "c1b52b22bf04088d12a99d830eca8b54b46a73009f25b1a6130d096676eefab1",
+    "golden/-33/5/-14/compact/4/culled": "6e62fdbb45706fb0305153fd929339663bb5b03d9d9590bafb6cd01a4e8bac1c",
+    "golden/3/0/-18/compact/4/culled": "899041f9e06f15653823d50ace213662e1ec89cf4a087bac6b4f426cc851f02e",
+    "golden/-17/1/-40/compact/4/culled": "425d59a44628479d0b27663bc5c955c9b05a3a5595c1be48aeecb117793acd9a",
+    "golden/-7/3/35/compact/4/culled": "38d719ef8522fa7d8ef4a27d44f13b20d89cb671f2e4a061912d9692787a0de2",
+    "golden/-11/5/-2/compact/4/culled": "b640f6b052b10a977dffbb388d96c5fa4a228df9ec75ee1853bfe008e1701ad0",
+    "golden/-10/0/-29/standard/4/greedy": "5e5ceab4f3aaa0890df923756a072e814ea72d6c1dc3a889b246dbf1227cbeae",
+    "golden/37/0/-7/compact/3/greedy": "0511096c631b3288226f3bd34d0502bfaa05a2b6183ee2e50284619f29b7f8e2",
+    "golden/-8/5/11/standard/3/culled": "33215930c0959ce785d1959bb1c1f89f33ec4e500fcb3ce944f95a96308a9e6b",
+    "golden/12/1/-18/compact/4/greedy": "0c830731589245198511559f0bc65ec7c5897e194ef4df654061257b84751cba",
+    "golden/-37004/-3/-433236/standard/4/greedy": "467d77326e9ba225706970e20e0b3b74ba3c93eeca7a55e49eb52b4696b80bb2",
+    "golden/-2/-1/9/compact/3/culled": "5c5ead15c862659bf5fee3f3cffe75d79cbdbf3ff108d1eac5569d5341598cc2",
+    "golden/-5/0/18/standard/3/greedy": "dc2bbeef55f4c9edefe1555da61ad03d82f242c4eee417869c8d2435edab10a2",
+    "42/0/0/0/compact/4/culled": "74c428adc780345248b6ed695ead0629bfeb3223e4ed5a834b14d466d4844219",
+    "42/937499/0/-937500/compact/4/culled": "0ed2c93e2128555ce574377d7f76c6a8baa70ea419d911ec27fa3ffce01e530d",
+    "42/-937500/31/937499/compact/4/culled": "f32dadf78955a31fe6002a0b754012fbc4d0bca328dc9880e482e7c140454a1a",
+    "42/5/-32/-5/compact/4/culled": "d8764b88f7f2ed1c6316753c09f75e9dbe51a4245a063923c9b862ee58e669b0",
+    "42/33/0/37/compact/4/culled": "6a13c1f757f838b72d5997f6f06baa3495c3bbfbd37a7409669696e30c452b26",
+    "42/-2/0/-8/compact/4/culled": "5e235192c653487e80a58f5ac20bab65d538201e2548f697cd7d112993e1ac36",
+    "42/15/0/-25/compact/4/culled": "4bc7483af181ad9f5e7463c04ca22cc85031e13df39a1399f17ae8293fd9d900",
+    "42/14/1/-20/compact/4/culled": "fd477ff715d9a5dbef051af063e39152b8387bd1fda0298cbadb16e21de75784",
+    "42/-538867/1/529274/compact/4/culled": "fd5d0363717fb9188d1dda11eda88fafe2b8d5f2df6d73df9e6f26efb4df6c91",
+    "42/-552552/5/474920/compact/4/culled": "1c6ed066079179f12e3764463dbad2601789e1519500191d62c96aef2cad8084",
+    "42/-9/5/-9/compact/4/culled": "7ee3599fec748d03eafcfb7d722694a7c904f1300b4526f2a542552617c13244",
+    "42/-13/-1/21/compact/4/culled": "a5433cfa667e25a5d7e56b35b44d5c317f898f001222f5b89a8f90e761e7fdbd",
+    "42/-15/0/-20/compact/4/culled": "2ffdd20304c01df7105913403e4e8609ea051a8d59c113143f389a224c9639f5",
+    "42/-5/1/28/compact/4/culled": "14fa7506bffa558b81fdd451faf3712784c11433b64a91b7794a6e27ae0594b1",
+    "42/25/-1/-8/compact/4/culled": "fb3a7fda94e8ed6d0fa76679f1ab23ba1f4e4f15bdb467ebf7889e5fd682a678",
+    "42/-36/1/37/compact/4/culled": "ddfc08fe9c4c24f3cc9c68e6523f9354af03743380826a1d92bdcdafc207b497",
+    "42/-38/-2/13/compact/4/culled": "e892b2e8e46a7299e4afe802ea816e402d6c8fdd767abc5d411b35bd04ce3bcc",
+    "42/-26/1/-39/compact/4/culled": "cb966e948106fb1cf2a3013af324d264a1bc8bc3b569c64c7f8d4a96395ffe83",
+    "42/-32/0/-23/compact/4/culled": "9016fbd4d4d1f48ee7856c4169ed9ae755d1c4ad1b04c5ee30448dc3703c8f7d",
+    "42/5/0/27/compact/4/culled": "6c2c6865019b4c5543d7dd273f00940bbd164b77cb1b42db679f226c0cc91a8b",
+    "42/-32/3/34/compact/4/culled": "6ad937dd9052301645ffb1a17a4d2662b9c40db2ab6eace574a0af2abd829776",
+    "42/17/0/0/compact/4/culled": "6dbfea19d8b1a9e9752cfd0971f6125ca61bad4aecb78ad9e76c6c945ab481c8",
+    "42/22/-3/8/compact/4/culled": "b7ae8dcd1f265929cf641f37d9b4265aa56c75d580f352e637b9b3143d624fd3",
+    "42/33/5/15/compact/4/culled": "eb0eecc3e292b3a52f82faef8f265d3438d14492b7198e7dd06a0571f6ead082",
+    "42/-19/-1/29/compact/4/culled": "4c16dc0c2b94549122036feeab21e5ac1a2335f269653fbbb1eb59fcc52c390b",
+    "42/-10/0/-23/standard/4/greedy": "98d0bfa0827f7fd9b850d0886686a4263305e1a977ccf1acced6aebb3becadc6",
+    "42/14/0/-29/compact/3/greedy": "42fb739fdae942a8499c0e42afa75b1b5c49f1298d7ff4300ee09827be05d290",
+    "42/5/-2/-31/standard/3/culled": "f9a1671caaaea03c560a20de5be59abab3d2b1e8ea51d720feb857f8035aab76",
+    "42/-32/0/-24/compact/4/greedy": "f797dcf2557a8802d9bd723100a446ec3bd414fd4b78a047ca31b8582ec1841f",
+    "42/539006/0/-70290/standard/4/greedy": "882ed0748b0b6e8fa22bb29a0faa46e6eda11823e7cbca6e84ff8f007effe89e",
+    "42/467519/0/5777/compact/3/culled": "5a567a42ba81ca3a8af1f5d246c9f269b8e4e80a9aa9c4dad60c86c87a2591dd",
+    "42/-740406/0/555624/standard/3/greedy": "6f69f22f06899ff0faa366c7965bf434c36bace77807ca9797e48946c643d7fb",
+    "-7/0/0/0/compact/4/culled": "4caafa740bb5b11f4aa70a4cce50248a5d9baba8579229306b63ceebb596e0b8",
+    "-7/937499/0/-937500/compact/4/culled": "93c044123dcb821f187c669a1d758acd90232ee6da1198b1604b1ef04f78822e",
+    "-7/-937500/31/937499/compact/4/culled": "f32dadf78955a31fe6002a0b754012fbc4d0bca328dc9880e482e7c140454a1a",
+    "-7/5/-32/-5/compact/4/culled": "d8764b88f7f2ed1c6316753c09f75e9dbe51a4245a063923c9b862ee58e669b0",
+    "-7/21/1/3/compact/4/culled": "4cfd80407f40059c56de1bd9ce7a4fe2ae7196be68f0cbacfc9b205da53e1283",
+    "-7/-39/-2/-34/compact/4/culled": "f4044ce8a7269d9a2d7d0d95528645ca4ef3d4234aec7773f2e287814d398bb5",
+    "-7/32/0/31/compact/4/culled": "45435b53cb22725737166cf2ba244f36eb402d53a8bcd668a12f924150bf45fc",
+    "-7/-23/1/14/compact/4/culled": "1d3003759fb96e132aefc2ecde6e36ff62fe6041c9280163e7580f9ba8384ec9",
+    "-7/-5/0/-30/compact/4/culled": "9674e6bd440e94acfb8723c36ddd5fc7bce083f6d388a5a893de46fb13e2896d",
+    "-7/17/-1/35/compact/4/culled": "7b6d917da7875c8848d5f90430099ffeb4c9aa2ee6a34dc2b302d5a17cf609f7",
+    "-7/-12/0/-27/compact/4/culled": "e28f1036ad32a3c3762169236ad2ddc3e96d74986f7fd54433871c59bae0434f",
+    "-7/-32/0/-14/compact/4/culled": "ac2e24be91efba839cd0303e33bf064bde67d541100e7b6cdb39d37f837dec3c",
+    "-7/-361940/0/-727119/compact/4/culled": "1c44480829add0fa23a4fa4de3bfb4a494099f3fb0ded14b493a78267356d847",
+    "-7/37/3/-32/compact/4/culled": "89d13c916836990c159d8a551a026eedec59d88bc5c078c211c9b1a9162b01c4",
+    "-7/4/5/-7/compact/4/culled": "5f77788ef4eb8c20a1a934e8483eb936f8ac2f7e8d1470e27c0c9d2dca939e36",
+    "-7/-8/-1/-3/compact/4/culled": "98e6277d6dab0095043c671d3f568a331a420c997aadd708064253963919020e",
+    "-7/-687816/-1/635735/compact/4/culled": "20c891d1bcce3a58abd107bd1536d022a71187b6bc71fe0255a629b8892a61b3",
+    "-7/4/1/-32/compact/4/culled": "d2dc7c673697026f50f86f50e84d9c2564769d4c3ddd04acdf93ed485006c841",
+    "-7/558756/0/772397/compact/4/culled": "bc49ec9665557f44ec9d456eba013855458f4de86b3a67dfb00f7d2e650de3cc",
+    "-7/33/0/34/compact/4/culled": "ed607ea7883170267238ea2de615c69ec1e93411ccb8abd91772066dc436d3ca",
+    "-7/-645165/-1/31406/compact/4/culled": "5e391665b5165e2d3a6a710bcfd63dfa0ee37f70f071dde0b78cbae4b2d874b8",
+    "-7/39/-1/38/compact/4/culled": "343ddee27bd0fef0cb89bb2281f148bf13bf094ea26e85b30203d275acb20bd2",
+    "-7/798061/-3/500638/compact/4/culled": "9a41dc9f0dd226d3890167149f552bf3fd5ff4997dfb47bebada77dcf4388cf9",
+    "-7/-5/-1/37/compact/4/culled": "fa070617f897f09d93c92583a314c98f3c1d7cacdd97179e0a0d7e63307d3cfa",
+    "-7/-901827/-1/804761/compact/4/culled": "228d3fd65755a50dca0309e500f6e68ad793b0b230f58d843e6f191973aab3be",
+    "-7/-10/1/5/standard/4/greedy": "7a5b7bff145021ec91b6ec03a169dc0695794c2128bdff5c8f94e6543a8627ca",
+    "-7/-40/-1/-26/compact/3/greedy": "4e828e680b7e14348d6eee32a325e42bbd56d67020c009bc7805362c1ed6e760",
+    "-7/5/-2/21/standard/3/culled": "484e3fa6bd54a7386ecf72cffe7c36f93bdb9b784c61f731937717089af503b5",
+    "-7/253090/0/58035/compact/4/greedy": "cd42e45a70b6c4f67a8040f9f6f0c491f30624e12775210e618e9bee7df1b33a",
+    "-7/627914/1/-530221/standard/4/greedy": "c3834a0feba03fef506f4c7ba49848b9234eb5234bfea2e976755a5873196367",
+    "-7/8/-1/23/compact/3/culled": "f4b6da701a03c623d7a84e0beb8cddfadad584f7b0cd17b52556d0604b4cd51c",
+    "-7/3/-2/-20/standard/3/greedy": "dd685c2b257265d77ae51425e49e1314dc7ad39614d23c92b7e2c6857a4690c3",
+    "hello world/0/0/0/compact/4/culled": "a758de7b6fbd0d8db0eb829c636d2b2d3901897d9abd9e73e3839261e80d6bc6",
+    "hello world/937499/0/-937500/compact/4/culled": "0ed2c93e2128555ce574377d7f76c6a8baa70ea419d911ec27fa3ffce01e530d",
+    "hello world/-937500/31/937499/compact/4/culled": "f32dadf78955a31fe6002a0b754012fbc4d0bca328dc9880e482e7c140454a1a",
+    "hello world/5/-32/-5/compact/4/culled": "d8764b88f7f2ed1c6316753c09f75e9dbe51a4245a063923c9b862ee58e669b0",
+    "hello world/9/1/-20/compact/4/culled": "643f9a15f34f756aae597cce3118d1a14ceeace9b6c337934ebc898d68cec6e0",
+    "hello world/-37/1/7/compact/4/culled": "7c48a55ad89eb50bd7bd0d683bcda6673f23e2eef828a187cc79de852375fe9b",
+    "hello world/21/2/-31/compact/4/culled": "e8e8e807e74ce7dae2e3fd8f6017729c08a472a6e682b1afb48e77be845ec3e6",
+    "hello world/-823455/-1/861192/compact/4/culled": "0d5543d9f5ff66b7b55a3e374e4a8ec2a88236bbedcf61e6f3b46578409a1889",
+    "hello world/27/-1/-36/compact/4/culled": "5533b981123f21523cfdd7f251246c7b6734a879053b759aaeee53fa990fa129",
+    "hello world/-38873/3/457493/compact/4/culled": "d5ff3f6421ec25ad09626f1ad77476808ab00c8f697e386e939443963f1c3e66",
+    "hello world/11/-3/-29/compact/4/culled": "947b8b7601fb00b8001e6206a7bef35327c7b60daa91b64121d7bd083433732f",
+    "hello world/14/5/-15/compact/4/culled": "27208559756873dda927a2770ecc6fe9377ee019e66286eae98fed9d0f453e91",
+    "hello world/-30/0/-25/compact/4/culled": "e5e39f1c59f82c05251348dec95fb7734548d9a4711638aa55ea590c4c92976c",
+    "hello world/10/0/-19/compact/4/culled": "bb3e6fa826f2a58106db22e17c9f0a244bfad8e0d78243e13ff4da308acfbc63",
+    "hello world/-3/-1/23/compact/4/culled": "1035efee50c11fbb1835483edbb1f4868e3e1b4070d70923866ab46c656e7d91",
+    "hello world/572224/-1/551440/compact/4/culled": "e9b21c51ef9a77970960878695088af60397132cd2dc368149bddb7610e10e48",
+    "hello world/-10/-3/-32/compact/4/culled": "d317f1644a6aaa70c930f3349a16393c08ff695dfa917cca34075d8ba24e9c67",
+    "hello world/23/3/-31/compact/4/culled": "f5babc350dc3f3f81997e624aa60478cdd82658b8514d11d1ab78db24512b166",
+    "hello world/9/1/32/compact/4/culled": "0e58599b6b516db4bd23bc385d2d6c8cd86941a60c258a34126862cac662924b",
+    "hello world/476145/0/130620/compact/4/culled": "fcf899b762355d71c16da8cffd59836ba82c34671e62e5c2431f3c2e3caff60d",
+    "hello world/25/-2/-12/compact/4/culled": "8238313dd7c1f9d9d02a6591c5b01d9de765dff37e33347386a77fc9824125e1",
+    "hello world/-34/1/-3/compact/4/culled": "8a5dd6e0fd0dc7d5fb6ae47f19e534b03e509ebd9cbb0acc5a398ce1dd6c24f1",
+    "hello world/-20/-1/-40/compact/4/culled": "d7c27725cb9326bc7562edaf4d847f3587dc5f81a197fec56862c14e8c468015",
+    "hello world/-21/0/-17/compact/4/culled": "3d663c97dd15608ee89bee277f6309a0dc2c82e64eb0c8fac564e361ee99fe38",
+    "hello world/-39/-2/-7/compact/4/culled": "daeffe0818000e43e60ebb7cb3737a3ee981fbf201d4ca42a9226de24a79f5e5",
+    "hello world/-22/-2/39/standard/4/greedy": "5b7562425b0fef6aa00a076871ab269a5c7cd537b3c705e6bf558d1db108f292",
+    "hello world/-768614/-2/39667/compact/3/greedy": "4a205d8105c5f96f5705ee6b7ff21119bd917e2dc4ab71081cbdcd15c8df3d0c",
+    "hello world/0/0/-25/standard/3/culled": "64b6e355fb8533dcf846f7dc19ca5cd93322f0d3b9866f55e5c1f2d31c838875",
+    "hello world/3/1/-22/compact/4/greedy": "1379e98d8c94edea87fcd26fae62bc273ed48f9b000c4a17d6a7c3c77f3d01be",
+    "hello world/-437177/-3/260384/standard/4/greedy": "2d40d48842fbd5de71a8e7e5894d8330e4ab42f7557458ec27b13a7e4e082354",
+    "hello world/31/3/14/compact/3/culled": "6677c85b7edc185a92d3b3f7df5e1e471d5afb7604c80abd1f1bf63e4a679563",
+    "hello world/-801911/0/-133471/standard/3/greedy": "3149312844224438935cf924be098b2ae9f93f3208cad6025776c7fc68d0a011",
+    "9223372036854775807/0/0/0/compact/4/culled": "127c1cd32cf4f21856305a000bd26be1f61bca3d8668388afe85d6b05e0fab9f",
+    "9223372036854775807/937499/0/-937500/compact/4/culled": "89aa82892880e99447d9d44f416bb4656f201de37e6edc3115e3a3554161b173",
+    "9223372036854775807/-937500/31/937499/compact/4/culled": "f32dadf78955a31fe6002a0b754012fbc4d0bca328dc9880e482e7c140454a1a",
+    "9223372036854775807/5/-32/-5/compact/4/culled": "d8764b88f7f2ed1c6316753c09f75e9dbe51a4245a063923c9b862ee58e669b0",
+    "9223372036854775807/18/-1/32/compact/4/culled": "2b1e8fc4b9d219d7ada1a15f8b2abf78ce84726c9daf764b63bc8917654acac0",
+    "9223372036854775807/-23/5/23/compact/4/culled": "a5d4c0b4d72f6268ac119a4adbeb4d784913d1bf5455dd9ed0bd637bd7b6206e",
+    "9223372036854775807/-552498/2/-67320/compact/4/culled": "b7e71732cf93a9a0d024478d0650134fd0de139e69d1540622f7c9c0fd35be6d",
+    "9223372036854775807/2/5/-25/compact/4/culled": "4975f9384bd847e14d4903f22c95c1f7d0bdc40ff8ab3c6f0ba61d9a4d80eb35",
+    "9223372036854775807/17/0/35/compact/4/culled": "782ce378c6f9f0790a0abc765ffbda6296a10be991e3c4f6d093485126bdf763",
+    "9223372036854775807/-34/2/6/compact/4/culled": "d844778eaafbf14b83085a502368526fb8863797b251efe03c5b59e7bc71bd50",
+    "9223372036854775807/-3/0/22/compact/4/culled": "6a55702068614885efd86b3ae2cab70210b2c0d7fae562c06b4dd9f99cf6a69c",
+    "9223372036854775807/548866/-1/393098/compact/4/culled": "bb9cef0a2100046e48b4f4ee5378d9925b9b4484e3c9b677c08d26b1ddb4cf14",
+    "9223372036854775807/35/-1/-6/compact/4/culled": "a622aa2d3f8f2a953e2c81de19ee742487ac97d34159f535e0f493f5da669fef",
+    "9223372036854775807/-40/-1/-3/compact/4/culled": "76b4ca42be03b9a327cf08ecb9b559b82a9b264029a7709aee36f387e3c563c7",
+    "9223372036854775807/-30/-1/-14/compact/4/culled": "4a1de25a293eb5c8245bb9a908c8f3302bf6ffbc352c755493c478f9d8254537",
+    "9223372036854775807/1/0/21/compact/4/culled": "3c296419dd95f1b51d19b0dd9e6e08e51e2b826dab817d29a528ae7921acab11",
+    "9223372036854775807/-13/0/-37/compact/4/culled": "19b4fe2cc2267e9ad7b027f3737c181cc37f0f70d49ba435cf448003c8b2cba1",
+    "9223372036854775807/-577531/5/301829/compact/4/culled": "7accbdab9d7abb15380e156d18477b1fe708c5d26c2301a7299d213053f1e1b3",
+    "9223372036854775807/-8/0/18/compact/4/culled": "7c626a280dd5e3bdd38b07e6f0f42792b133d358f01f94804745526563232c42",
+    "9223372036854775807/-271911/2/-376739/compact/4/culled": "f56078e0bec60cdc497dc432fc344a1f345691eeeb03ffef1786b7c67d0a13c2",
+    "9223372036854775807/-922268/3/-496873/compact/4/culled": "5213a85083cb479c0f971fe268971f9a9a5298362be61210f251ffb832da87ad",
+    "9223372036854775807/916151/-2/122389/compact/4/culled": "d6c096167cc90dcebbfec5a067f18aa60279e04cb7b2762da396ddbf2d5a2340",
+    "9223372036854775807/-39/0/-18/compact/4/culled": "feb5ad553bdd626fb20d9e400c87a7685fc8794b326bda95816d7b71740056c0",
+    "9223372036854775807/32/3/-37/compact/4/culled": "3c915f4f5cd1e0c41836e5a49f635d79a10f967261bf4b13ce7206ef053c4fcb",
+    "9223372036854775807/-18/-3/-26/compact/4/culled": "74e9bb9bfa0856834c903a77cf1998cb6c83a2e7cc4a4c7cb2939105b53b79ea",
+    "9223372036854775807/18/-2/19/standard/4/greedy": "481da46fd22ea618233ff442288b67a7f4c344c51c5059e535f7466c574ebb0f",
+    "9223372036854775807/32/5/30/compact/3/greedy": "b131a66c9d1d093e5996885e94b3c614c526c1a896d63dd05fa418bf0c4edad8",
+    "9223372036854775807/-36/2/-12/standard/3/culled": "6aa109eaa0c8473f32b65d5d7b6006c6ea1dca93f6351a7ff2d66b35d16edd21",
+    "9223372036854775807/-21/0/1/compact/4/greedy": "1c275153581b697e78bf7051c72f74928da56d940b990854db0f6a1c9e946244",
+    "9223372036854775807/-38/3/33/standard/4/greedy": "f837c7a7b10e6ecfd87d16dd1d57196443b153de9648f27867d82408f9dbe41d",
+    "9223372036854775807/6/2/-31/compact/3/culled": "432032978899df02c3aa8e219fd34dda4075fb7b0f49979f92e672e9e40d9595",
+    "9223372036854775807/-18/1/-11/standard/3/greedy": "616ff286bf5099aaccad5c2ce9cb62a6c39c16f43b780ec9480971e8a5ec80d4",
+}
 # fmt: on
 
 
@@ -243,12 +412,15 @@ PINNED: dict[str, str] = {
 ENTRIES = golden_set()
 
 
-def fetch_hashes(url: str, entries: list[Entry]) -> dict[str, str]:
+def fetch_hashes(url: str, entries: list[Entry], fmt: int | None = None) -> dict[str, str]:
+    """SHA-256 of each entry's mesh over HTTP, in wire format ``fmt`` (None: the server's default)."""
+    extra = {} if fmt is None else {"format": fmt}
+
     def one(client: httpx.Client, e: Entry) -> tuple[str, str]:
         seed, (cx, cy, cz), layout, ao, mesher = e
         r = client.get(
             f"{url}/v1/worlds/{quote(seed)}/chunks/{cx}/{cy}/{cz}/mesh",
-            params={"layout": layout, "ao": ao, "mesher": mesher},
+            params={"layout": layout, "ao": ao, "mesher": mesher, **extra},
             headers={"Accept-Encoding": "identity"},
         )
         assert r.status_code == 200, (key(e), r.text)
@@ -289,6 +461,12 @@ def test_two_processes_and_a_restart_serve_the_library_bytes(servers: list[objec
     expected = library_hashes(ENTRIES)
     assert from_a == expected
     assert from_b == expected
+    # v1 stays servable: format=1 gives the v1 bytes (every fourth entry, both servers).
+    some = ENTRIES[::4]
+    v1 = library_hashes(some, 1)
+    assert v1 == {k: PINNED_V1[k] for k in v1}
+    assert fetch_hashes(a.url, some, 1) == fetch_hashes(b.url, some, 1) == v1
+    assert all(v1[k] != expected[k] for k in v1)
     # Across a restart: a new process, nothing cached, the same bytes.
     a.stop()
     restarted = ProcServer.start(log_dir, workers=1)
@@ -303,16 +481,24 @@ def test_the_library_output_equals_the_pinned_hashes() -> None:
         f"pins are for {PINNED_VERSIONS}, now {(GENERATOR_VERSION, FORMAT_VERSION)}: "
         "regenerate with .venv/bin/python tests/test_determinism_http.py"
     )
-    assert len(PINNED) == len(ENTRIES)
-    got = library_hashes(ENTRIES)
-    changed = sorted(k for k in PINNED if got.get(k) != PINNED[k])
-    assert not changed, (
-        f"{len(changed)} of {len(PINNED)} chunks changed without a GENERATOR_VERSION bump, e.g. {changed[:5]}"
-    )
+    assert (int(GENERATOR_VERSION), 1) == PINNED_V1_VERSIONS, "regenerate with .venv/bin/python tests/test_determinism_http.py"
+    assert len(PINNED) == len(PINNED_V1) == len(ENTRIES)
+    for fmt, pins in ((FORMAT_VERSION, PINNED), (1, PINNED_V1)):
+        got = library_hashes(ENTRIES, fmt)
+        changed = sorted(k for k in pins if got.get(k) != pins[k])
+        assert not changed, (
+            f"format {fmt}: {len(changed)} of {len(pins)} chunks changed without a version bump, e.g. {changed[:5]}"
+        )
+
 
 
 if __name__ == "__main__":  # print the pins for the current library (paste them above)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
+    print(f"PINNED_V1_VERSIONS = ({int(GENERATOR_VERSION)}, 1)")
+    print("PINNED_V1: dict[str, str] = {")
+    for k, h in library_hashes(ENTRIES, 1).items():
+        print(f'    "{k}": "{h}",')
+    print("}")
     print(f"PINNED_VERSIONS = ({int(GENERATOR_VERSION)}, {int(FORMAT_VERSION)})")
     print("PINNED: dict[str, str] = {")
     for k, h in library_hashes(ENTRIES).items():

@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import gzip
 import json
+import struct
 from typing import Any
 
 import httpx
@@ -14,8 +15,9 @@ import zstandard
 from fastapi.middleware.asyncexitstack import AsyncExitStackMiddleware
 from server_fixtures import RunningServer, server  # noqa: F401  (pytest fixture)
 
+from server.core.body import variant_etag
 from worldgen import World, wire
-from worldgen.coords import CHUNK_SIZE, CHUNK_X_RANGE
+from worldgen.coords import CHUNK_SIZE, CHUNK_X_RANGE, ChunkCoord
 
 SEED = "hello"
 IDENTITY = {"accept-encoding": "identity"}
@@ -59,6 +61,60 @@ def test_defaults_are_the_library_defaults(
     greedy = client.get(mesh_url(server, coord, query="?mesher=greedy"), headers=IDENTITY)
     assert greedy.content == library_mesh(world, coord, "compact", 4, "greedy")
     assert greedy.headers["etag"] != r.headers["etag"]
+
+
+def test_v1_voxels_first_build_the_v2_payload_once(
+    server: RunningServer, client: httpx.Client, world: World  # noqa: F811
+) -> None:
+    """The service builds voxels in v2 only: a cold ``format=1`` request builds (and caches) the v2
+    payload, which a later default request is served from."""
+    coord = (7, 0, -9)  # no other test asks for it
+    url = f"{server.url}/v1/worlds/{SEED}/chunks/7/0/-9/voxels?padding=0"
+    service = server.app.state.chunks
+    v2_etag = service.voxels_etag(world.seed, ChunkCoord(*coord), 0)
+    assert service.cached("voxels", v2_etag) is None
+    v1 = client.get(url + "&format=1", headers={"accept-encoding": "zstd"})
+    assert v1.status_code == 200 and v1.headers["content-encoding"] == "zstd"
+    assert v1.content == world.chunk_voxels_encoded(*coord, padding=0, format=1)
+    cached = service.cached("voxels", v2_etag)
+    assert cached is not None and cached.data == world.chunk_voxels_encoded(*coord, padding=0)
+    v2 = client.get(url, headers=IDENTITY)
+    assert v2.headers["etag"] == v2_etag and v2.content == world.chunk_voxels_encoded(*coord, padding=0)
+
+
+@pytest.mark.parametrize("kind", ["mesh", "voxels"])
+def test_format_1_serves_wire_v1_under_its_own_etag(
+    server: RunningServer, client: httpx.Client, world: World, kind: str  # noqa: F811
+) -> None:
+    """``format=1`` gives the v1 encoder's bytes (what the server sent before v2), ``format=2`` the
+    default; each version has its own ETag, in identity and in a content coding alike."""
+    coord = COORDS[0]
+    cx, cy, cz = coord
+    base = f"{server.url}/v1/worlds/{SEED}/chunks/{cx}/{cy}/{cz}/{kind}"
+    layouts = ("compact", "standard") if kind == "mesh" else (None,)
+    for layout in layouts:
+        query = f"layout={layout}&" if layout else "padding=1&"
+        if layout:
+            want = {f: world.chunk_mesh(*coord, layout=layout, format=f) for f in (1, 2)}
+        else:
+            want = {f: world.chunk_voxels_encoded(*coord, padding=1, format=f) for f in (1, 2)}
+        assert [struct.unpack_from("<H", want[f], 4)[0] for f in (1, 2)] == [1, 2]
+        default = client.get(f"{base}?{query[:-1]}", headers=IDENTITY)
+        v2 = client.get(f"{base}?{query}format=2", headers=IDENTITY)
+        v1 = client.get(f"{base}?{query}format=1", headers=IDENTITY)
+        assert default.status_code == v2.status_code == v1.status_code == 200, v1.text
+        assert default.content == v2.content == want[2]
+        assert v1.content == want[1] and v1.content != v2.content
+        assert default.headers["etag"] == v2.headers["etag"] != v1.headers["etag"]
+        assert v1.headers["content-type"] == v2.headers["content-type"]
+        # Conditional requests and a content coding of the v1 body.
+        held = {**IDENTITY, "if-none-match": v1.headers["etag"]}
+        assert client.get(f"{base}?{query}format=1", headers=held).status_code == 304
+        assert client.get(f"{base}?{query}format=2", headers=held).status_code == 200
+        zipped = client.get(f"{base}?{query}format=1", headers={"accept-encoding": "gzip"})
+        assert zipped.status_code == 200 and zipped.content == want[1]  # httpx decodes the gzip
+        assert zipped.headers["content-encoding"] == "gzip"
+        assert zipped.headers["etag"] == variant_etag(v1.headers["etag"], "gzip")
 
 
 @pytest.mark.parametrize("padding", [0, 1])
@@ -156,7 +212,8 @@ def test_blocks_info_columns_map(server: RunningServer, client: httpx.Client, wo
 
     info = client.get(f"{server.url}/v1/info").json()
     assert info["chunk_size"] == CHUNK_SIZE
-    assert info["versions"]["wire_format"] == wire.FORMAT_VERSION
+    assert info["versions"]["wire_format"] == wire.FORMAT_VERSION == 2
+    assert info["versions"]["wire_formats"] == [1, 2] == info["options"]["format"]
     assert info["coordinates"]["chunk_x"] == list(CHUNK_X_RANGE)
     assert info["limits"]["max_radius"] == server.settings.max_radius
 
@@ -300,6 +357,15 @@ CANONICAL = "/v1/worlds/hello/chunks/1/0/0/mesh"
         ("/v1/worlds/hello/chunks/1/0/0/voxels?padding=01", "padding"),
         ("/v1/worlds/hello/chunks/1/0/0/voxels?padding=%31", "padding"),
         ("/v1/worlds/hello/chunks/1/0/0/mesh?layout=%73tandard", "layout"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?format=3", "format"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?format=0", "format"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?format=02", "format"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?format=v1", "format"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?format=", "format"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?format=1&format=1", "format"),
+        ("/v1/worlds/hello/chunks/1/0/0/mesh?format=%31", "format"),
+        ("/v1/worlds/hello/chunks/1/0/0/voxels?format=1.0", "format"),
+        ("/v1/worlds/hello/chunks/1/0/0/voxels?padding=0&format=2&format=2", "format"),
     ],
 )
 def test_a_chunk_has_one_url(client: httpx.Client, server: RunningServer, path: str, field: str) -> None:  # noqa: F811

@@ -60,6 +60,27 @@ def test_get_stream_with_options_and_view_direction(server: RunningServer) -> No
         assert payload == library_mesh(SEED, coord, layout="standard", ao=3, mesher="greedy"), coord
 
 
+@pytest.mark.parametrize("layout", ["compact", "standard"])
+def test_streams_carry_the_payloads_of_the_asked_format(server: RunningServer, layout: str) -> None:
+    """``format=1`` (query of the GET, body of the POST): the frames carry wire v1 payloads, the
+    library's ``format=1`` bytes; the default is v2."""
+    params = {"cx": 1, "cy": 0, "cz": 1, "radius": 1, "vradius": 0, "layout": layout}
+    for fmt in (1, 2):
+        r = httpx.get(server.url + STREAM, params={**params, "format": fmt}, timeout=60)
+        assert r.status_code == 200, r.text
+        frames = stream_coords(r.content)
+        assert len(frames) == 5
+        for coord, payload in frames:
+            assert payload == library_mesh(SEED, coord, layout=layout, format=fmt), (fmt, coord)
+    default = stream_coords(httpx.get(server.url + STREAM, params=params, timeout=60).content)
+    assert all(payload == library_mesh(SEED, coord, layout=layout) for coord, payload in default)
+    body = {"coords": [[1, 0, 1], [-3, 1, 2]], "layout": layout, "format": 1}
+    posted = stream_coords(httpx.post(server.url + STREAM, json=body, timeout=60).content)
+    assert [c for c, _ in posted] == [ChunkCoord(1, 0, 1), ChunkCoord(-3, 1, 2)]
+    for coord, payload in posted:
+        assert payload == library_mesh(SEED, coord, layout=layout, format=1), coord
+
+
 def test_post_stream_sends_each_listed_chunk_once(server: RunningServer) -> None:
     coords = [[5, 0, 5], [0, 0, 0], [5, 0, 5], [2, -1, 0], [0, 0, 0], [-7, 2, 3]]
     r = httpx.post(server.url + STREAM, json={"coords": coords, "centre": [0, 0, 0], "ao": 3}, timeout=60)
@@ -85,10 +106,14 @@ MALFORMED = [
     ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "dir": "1,0"}, 422, "dir"),
     ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "layout": "fancy"}, 422, "layout"),
     ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "ao": 5}, 422, "ao"),
+    ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "format": 3}, 422, "format"),
+    ("GET", {"cx": 0, "cy": 0, "cz": 0, "radius": 2, "format": "v1"}, 422, "format"),
     ("POST", {"coords": []}, 422, "coords"),
     ("POST", {"coords": [[0, 99, 0]]}, 422, "coords"),
     ("POST", {"coords": [[0, 0]]}, 422, "coords"),
     ("POST", {"coords": [[0, 0, 0]], "mesher": "smooth"}, 422, "mesher"),
+    ("POST", {"coords": [[0, 0, 0]], "format": 0}, 422, "format"),
+    ("POST", {"coords": [[0, 0, 0]], "format": "1"}, 422, "format"),
     ("POST", {"coords": [[0, 0, 0]], "colour": 1}, 422, "colour"),
     ("POST", {"coords": [[0, 0, 0]], "dir": [1, 0, 0]}, 422, "dir"),
     ("POST", {"coords": [[0, 0, 0]] * 1025}, 422, "coords"),

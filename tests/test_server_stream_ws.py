@@ -144,6 +144,18 @@ def test_ws_option_change_resends_in_the_new_format(client: Client) -> None:
     assert client.frames[-1][1] == library_mesh(SEED, ChunkCoord(0, 2, 0), layout="standard", ao=3)
 
 
+def test_ws_format_1_sends_wire_v1_and_a_format_change_resends(client: Client) -> None:
+    centre = ChunkCoord(0, 2, 0)
+    client.ws.send(position(0, 2, 0, 0, vradius=0, seq=1, layout="standard", format=1))
+    client.until("complete", ack=True)
+    assert client.frames[-1][1] == library_mesh(SEED, centre, layout="standard", format=1)
+    client.ws.send(position(0, 2, 0, 0, vradius=0, seq=2))  # options omitted: kept, still v1
+    client.ws.send(position(0, 2, 0, 0, vradius=0, seq=3, format=2))
+    done, got = client.until("complete", ack=True)
+    assert done["seq"] == 3 and got[-1:] == [centre]
+    assert client.frames[-1][1] == library_mesh(SEED, centre, layout="standard", format=2)
+
+
 BAD_MESSAGES: list[tuple[str | bytes, int, str | None]] = [
     # (message, close code, field named in the error)
     ("not json", 1007, None),
@@ -164,6 +176,9 @@ BAD_MESSAGES: list[tuple[str | bytes, int, str | None]] = [
     (position(0, 0, 0, 2, layout="fancy"), 1008, "layout"),
     (position(0, 0, 0, 2, ao=5), 1008, "ao"),
     (position(0, 0, 0, 2, mesher=None), 1008, "mesher"),
+    (position(0, 0, 0, 2, format=3), 1008, "format"),
+    (position(0, 0, 0, 2, format="1"), 1008, "format"),
+    (position(0, 0, 0, 2, format=True), 1008, "format"),
     (position(0, 0, 0, 2, window=0), 1008, "window"),
     (position(0, 0, 0, 2, window=10_000), 1008, "window"),
     (position(0, 0, 0, 2, colour="red"), 1008, "colour"),

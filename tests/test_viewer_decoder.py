@@ -1,5 +1,5 @@
 """The viewer's JavaScript decoder (server/static/viewer/wire.js, run under node) decodes the golden
-wire files to exactly the values of worldgen.wire's decoders, and refuses the same corrupt payloads
+wire files (formats v1 and v2) to exactly the values of worldgen.wire's decoders, and refuses the same corrupt payloads
 naming the same field. Skipped with a message when node is not installed (scripts/install-system-deps
 installs it)."""
 
@@ -52,6 +52,11 @@ def assert_mesh_equal(js: dict[str, Any], py: DecodedMesh) -> None:
         np.testing.assert_array_equal(np.array(jp["positions"], np.float32).reshape(n, 3), pp.positions())
         np.testing.assert_array_equal(np.array(jp["block"], np.uint8), pp.block())
         np.testing.assert_array_equal(np.array(jp["ao_packed"], np.uint8), pp.ao_packed())
+        for key, values in (("face", pp.face()), ("tile", pp.tile())):
+            if values is None:
+                assert jp[key] is None, key
+            else:
+                np.testing.assert_array_equal(np.array(jp[key], values.dtype), values, err_msg=key)
         if py.layout == "compact":
             fields = unpack_compact(pp.vertices)
             assert set(jp["fields"]) == set(fields)
@@ -75,6 +80,7 @@ def test_js_decoder_matches_python_on_every_golden_file() -> None:
         data = path.read_bytes()
         if path.suffix == ".vxwm":
             kinds.add(decode_mesh(data).layout)
+            kinds.add(f"v{decode_mesh(data).format_version}")
             assert_mesh_equal(got["mesh"], decode_mesh(data))
         elif path.suffix == ".vxwv":
             kinds.add("voxels")
@@ -92,7 +98,7 @@ def test_js_decoder_matches_python_on_every_golden_file() -> None:
                 assert jf["kind"] == pf.kind.name.lower()
                 if jf["mesh"] is not None:
                     assert_mesh_equal(jf["mesh"], decode_mesh(pf.payload))
-    assert {"compact", "standard", "voxels", "frames"} <= kinds
+    assert {"compact", "standard", "voxels", "frames", "v1", "v2"} <= kinds
 
 
 def _corrupt(data: bytes, offset: int, fmt: str, value: int) -> bytes:
@@ -102,12 +108,16 @@ def _corrupt(data: bytes, offset: int, fmt: str, value: int) -> bytes:
 
 
 def test_js_decoder_refuses_what_python_refuses_naming_the_same_field(tmp_path: Path) -> None:
-    compact = (GOLDEN / "corner_compact.vxwm").read_bytes()
-    standard = (GOLDEN / "corner_standard_ao3.vxwm").read_bytes()
+    compact = (GOLDEN / "corner_compact_v2.vxwm").read_bytes()
+    standard = (GOLDEN / "corner_standard_ao3_v2.vxwm").read_bytes()
+    standard_v1 = (GOLDEN / "corner_standard_ao3.vxwm").read_bytes()
     cases: dict[str, bytes] = {
         "truncated.vxwm": compact[:50],
         "magic.vxwm": b"XXXX" + compact[4:],
-        "version.vxwm": _corrupt(compact, 4, "<H", 2),
+        "version.vxwm": _corrupt(compact, 4, "<H", 3),
+        "version0.vxwm": _corrupt(compact, 4, "<H", 0),
+        "stride_v1.vxwm": _corrupt(standard, 4, "<H", 1),
+        "stride_v2.vxwm": _corrupt(standard_v1, 4, "<H", 2),
         "header_size.vxwm": _corrupt(compact, 6, "<H", 90),
         "layout.vxwm": _corrupt(compact, 24, "<B", 2),
         "ao.vxwm": _corrupt(compact, 25, "<B", 2),
@@ -123,6 +133,11 @@ def test_js_decoder_refuses_what_python_refuses_naming_the_same_field(tmp_path: 
         "compact_reserved.vxwm": _corrupt(compact, 96, "<I", struct.unpack_from("<I", compact, 96)[0] | (1 << 30)),
         "standard_position.vxwm": _corrupt(standard, 92, "<f", 40.0),
         "standard_half.vxwm": _corrupt(standard, 92 + 18, "<H", 0x7C00),
+        "standard_face.vxwm": _corrupt(standard, 92 + 20, "<e", 6.0),
+        "standard_face_half.vxwm": _corrupt(standard, 92 + 20, "<e", 2.5),
+        "standard_tile.vxwm": _corrupt(standard, 92 + 22, "<e", 2048.0),
+        "standard_tile_nan.vxwm": _corrupt(standard, 92 + 22, "<H", 0x7E00),
+        "standard_v1_position.vxwm": _corrupt(standard_v1, 92 + 20, "<f", 40.0),  # vertex 1's x in v1
         "frame_kind.vxwf": _corrupt((GOLDEN / "corner_stream.vxwf").read_bytes(), 20, "<B", 7),
         "frame_truncated.vxwf": (GOLDEN / "corner_stream.vxwf").read_bytes()[:40],
     }

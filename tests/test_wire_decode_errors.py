@@ -32,6 +32,7 @@ _SMALL[9, 5, 5] = 10
 MESH = {
     layout: encode_mesh(mesh_chunk(_SMALL), (1, 2, 3), layout=layout) for layout in ("compact", "standard")
 }
+STANDARD_V1 = encode_mesh(mesh_chunk(_SMALL), (1, 2, 3), layout="standard", format=1)
 VOXELS = encode_voxels(_PADDED, (1, 2, 3), padding=1)
 FRAMES = encode_frame((1, 2, 3), MESH["compact"], "mesh") + encode_frame((1, 2, 3), VOXELS, "voxels")
 
@@ -55,7 +56,10 @@ def test_mesh_errors_name_the_field() -> None:
     cases = [
         (m[:50], "header"),
         (b"XXXX" + m[4:], "magic"),
-        (patched(m, 4, "<H", 2), "format_version"),
+        (patched(m, 4, "<H", 3), "format_version"),
+        (patched(m, 4, "<H", 0), "format_version"),
+        (patched(s, 4, "<H", 1), "vertex_stride"),  # v1's standard vertex is 20 bytes, not 24
+        (patched(STANDARD_V1, 4, "<H", 2), "vertex_stride"),
         (patched(m, 6, "<H", 96), "header_size"),
         (patched(m, 24, "<B", 2), "layout"),
         (patched(m, 25, "<B", 2), "ao"),
@@ -82,6 +86,10 @@ def test_mesh_errors_name_the_field() -> None:
     voff_s = struct.unpack_from("<I", s, 40)[0]
     assert field_of(decode_mesh, patched(s, voff_s, "<f", float("nan"))) == "opaque.vertices"
     assert field_of(decode_mesh, patched(s, voff_s, "<f", 40.0)) == "opaque.vertices"
+    # v2's face and tile halves: integers 0..5 and -1..2047.
+    for offset, value in ((20, 6.0), (20, 0.5), (20, -1.0), (22, -2.0), (22, 2048.0), (22, float("nan"))):
+        assert field_of(decode_mesh, patched(s, voff_s + offset, "<e", value)) == "opaque.vertices", (offset, value)
+    assert decode_mesh(patched(s, voff_s + 22, "<e", -1.0)).opaque.tile() is not None  # -1: no tile, valid
     assert field_of(decode_mesh, "not bytes") == "data"  # type: ignore[arg-type]
 
 
@@ -138,7 +146,7 @@ def test_frame_errors_name_the_field() -> None:
 # --------------------------------------------------------------------------------------- fuzzing
 
 DECODERS: list[Callable[[bytes], object]] = [decode_mesh, decode_voxels, lambda d: list(decode_frames(d))]
-VALID = [MESH["compact"], MESH["standard"], VOXELS, FRAMES]
+VALID = [MESH["compact"], MESH["standard"], STANDARD_V1, VOXELS, FRAMES]
 
 
 def must_not_crash(fn: Callable[[bytes], object], data: bytes) -> None:

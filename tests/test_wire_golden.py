@@ -1,13 +1,16 @@
-"""Byte-exact golden wire files for a few small chunks, both layouts.
+"""Byte-exact golden wire files for a few small chunks, both layouts, in both wire formats: ``NAME.vxw*``
+is format v1 (v1 stays servable: ``format=1`` must keep giving these bytes), ``NAME_v2.vxw*`` format v2.
 
 A change here is a wire-format change (or a mesher change): bump GENERATOR_VERSION or the format
-version as appropriate, then regenerate with ``python tests/test_wire_golden.py --regenerate``.
+version as appropriate, then regenerate the v2 files with ``python tests/test_wire_golden.py
+--regenerate`` (add ``--v1`` to rewrite the v1 files too: only after a GENERATOR_VERSION bump).
 """
 
 from __future__ import annotations
 
 import sys
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -57,23 +60,37 @@ def terrace() -> np.ndarray:
 
 
 COORD = (5, -1, -3)
-CASES: dict[str, Callable[[], bytes]] = {
-    "single_compact.vxwm": lambda: encode_mesh(mesh_chunk(single_voxel()), COORD),
-    "single_standard.vxwm": lambda: encode_mesh(mesh_chunk(single_voxel()), COORD, layout="standard"),
-    "corner_compact.vxwm": lambda: encode_mesh(mesh_chunk(corner_scene()), COORD),
-    "corner_standard_ao3.vxwm": lambda: encode_mesh(
-        mesh_chunk(corner_scene(), ao=3), COORD, layout="standard"
+# Each case by wire format version.
+BASE_CASES: dict[str, Callable[[int], bytes]] = {
+    "single_compact.vxwm": lambda f: encode_mesh(mesh_chunk(single_voxel()), COORD, format=f),
+    "single_standard.vxwm": lambda f: encode_mesh(mesh_chunk(single_voxel()), COORD, layout="standard", format=f),
+    "corner_compact.vxwm": lambda f: encode_mesh(mesh_chunk(corner_scene()), COORD, format=f),
+    "corner_standard_ao3.vxwm": lambda f: encode_mesh(
+        mesh_chunk(corner_scene(), ao=3), COORD, layout="standard", format=f
     ),
-    "blob_compact.vxwm": lambda: encode_mesh(mesh_chunk(border_blob()), COORD),
-    "blob_standard.vxwm": lambda: encode_mesh(mesh_chunk(border_blob()), COORD, layout="standard"),
-    "terrace_greedy_compact.vxwm": lambda: encode_mesh(mesh_chunk(terrace(), mesher="greedy"), COORD),
-    "blob_voxels.vxwv": lambda: encode_voxels(border_blob(), COORD, padding=1),
-    "corner_stream.vxwf": lambda: (
-        encode_frame(COORD, encode_mesh(mesh_chunk(corner_scene()), COORD), "mesh")
+    "blob_compact.vxwm": lambda f: encode_mesh(mesh_chunk(border_blob()), COORD, format=f),
+    "blob_standard.vxwm": lambda f: encode_mesh(mesh_chunk(border_blob()), COORD, layout="standard", format=f),
+    "terrace_greedy_compact.vxwm": lambda f: encode_mesh(mesh_chunk(terrace(), mesher="greedy"), COORD, format=f),
+    "blob_voxels.vxwv": lambda f: encode_voxels(border_blob(), COORD, padding=1, format=f),
+    "corner_stream.vxwf": lambda f: (
+        encode_frame(COORD, encode_mesh(mesh_chunk(corner_scene()), COORD, format=f), "mesh")
         + encode_frame(
-            COORD, encode_voxels(corner_scene()[1:33, 1:33, 1:33].copy(), COORD, padding=0), "voxels"
+            COORD, encode_voxels(corner_scene()[1:33, 1:33, 1:33].copy(), COORD, padding=0, format=f), "voxels"
         )
     ),
+}
+
+
+def golden_name(name: str, fmt: int) -> str:
+    """The file of a case in wire format ``fmt``: v1's keep their first names, v2's add ``_v2``."""
+    if fmt == 1:
+        return name
+    stem, dot, suffix = name.rpartition(".")
+    return f"{stem}_v{fmt}{dot}{suffix}"
+
+
+CASES: dict[str, Callable[[], bytes]] = {
+    golden_name(name, fmt): partial(make, fmt) for fmt in (1, 2) for name, make in BASE_CASES.items()
 }
 
 
@@ -92,9 +109,32 @@ def test_golden_bytes(name: str) -> None:
         assert len(list(decode_frames(want))) == 2
 
 
+@pytest.mark.parametrize("name", sorted(BASE_CASES))
+def test_v2_goldens_differ_from_v1_only_where_the_format_does(name: str) -> None:
+    """Compact meshes, voxels and frames of them: only format_version differs; standard meshes: the
+    v2 vertices are the v1 vertices plus face and tile (and the offsets and sizes that follow)."""
+    v1, v2 = (GOLDEN / golden_name(name, 1)).read_bytes(), (GOLDEN / golden_name(name, 2)).read_bytes()
+    if name.endswith(".vxwf"):
+        pairs = [(f1.payload, f2.payload) for f1, f2 in zip(decode_frames(v1), decode_frames(v2), strict=True)]
+    else:
+        pairs = [(v1, v2)]
+    if "standard" not in name:
+        for a, b in pairs:
+            assert len(a) == len(b) and [i for i in range(len(a)) if a[i] != b[i]] == [4]
+        return
+    m1, m2 = decode_mesh(v1), decode_mesh(v2)
+    assert (m1.format_version, m2.format_version) == (1, 2)
+    for p1, p2 in zip(m1.passes, m2.passes, strict=True):
+        assert (p1.vertices["position"] == p2.vertices["position"]).all()
+        assert (p1.vertices["uv"] == p2.vertices["uv"]).all()
+        assert (p1.indices == p2.indices).all()
+
+
 if __name__ == "__main__":
     if "--regenerate" in sys.argv:
         GOLDEN.mkdir(exist_ok=True)
-        for name, make in CASES.items():
-            (GOLDEN / name).write_bytes(make())
-            print(name, len(make()))
+        for fmt in (1, 2) if "--v1" in sys.argv else (2,):
+            for name, make in BASE_CASES.items():
+                data = make(fmt)
+                (GOLDEN / golden_name(name, fmt)).write_bytes(data)
+                print(golden_name(name, fmt), len(data))

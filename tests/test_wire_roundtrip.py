@@ -1,4 +1,5 @@
-"""Wire v1 round trips: meshes in both layouts, voxels, frames; header fields and buffer contents."""
+"""Wire round trips, formats v2 and v1: meshes in both layouts, voxels, frames; header fields and buffer
+contents; the face and tile of every v2 standard vertex."""
 
 from __future__ import annotations
 
@@ -8,14 +9,17 @@ import numpy as np
 import pytest
 from _mesh_fixtures import checkerboard, random_padded, synthetic_padded
 
-from worldgen.blocks import Block
+from worldgen.blocks import FACE_TILES, NO_TILE, Block
 from worldgen.coords import ChunkCoord
 from worldgen.errors import OptionError
 from worldgen.meshing import ChunkMesh, SubMesh, mesh_chunk
 from worldgen.version import GENERATOR_VERSION
 from worldgen.wire import (
+    COMPACT_VERTEX,
     FRAME_HEADER_SIZE,
     MESH_HEADER_SIZE,
+    STANDARD_VERTEX,
+    STANDARD_VERTEX_V1,
     FrameKind,
     decode_frame,
     decode_frames,
@@ -25,6 +29,7 @@ from worldgen.wire import (
     encode_mesh,
     encode_voxels,
     unpack_compact,
+    voxels_in_format,
 )
 
 COORD = ChunkCoord(3, -2, -7)
@@ -40,14 +45,18 @@ def quads_mesh(n: int) -> ChunkMesh:
     return ChunkMesh(SubMesh(q), empty, empty, 4, "culled")
 
 
+@pytest.mark.parametrize("fmt", [2, 1])
 @pytest.mark.parametrize("layout", ["compact", "standard"])
 @pytest.mark.parametrize(("ao", "mesher"), [(4, "culled"), (3, "culled"), (4, "greedy"), (3, "greedy")])
-def test_mesh_round_trip(layout: str, ao: int, mesher: str) -> None:
+def test_mesh_round_trip(layout: str, ao: int, mesher: str, fmt: int) -> None:
     mesh = mesh_chunk(synthetic_padded(0, 0, 0), ao=ao, mesher=mesher)
-    data = encode_mesh(mesh, COORD, layout=layout)
+    data = encode_mesh(mesh, COORD, layout=layout, format=fmt)
+    if fmt == 2:
+        assert data == encode_mesh(mesh, COORD, layout=layout)  # the default
     dec = decode_mesh(data)
-    assert (dec.format_version, dec.generator_version, dec.coord) == (1, GENERATOR_VERSION, COORD)
+    assert (dec.format_version, dec.generator_version, dec.coord) == (fmt, GENERATOR_VERSION, COORD)
     assert (dec.layout, dec.ao, dec.mesher) == (layout, ao, mesher)
+    want_dtype = COMPACT_VERTEX if layout == "compact" else (STANDARD_VERTEX if fmt == 2 else STANDARD_VERTEX_V1)
     for sub, dsub in zip(mesh.passes, dec.passes, strict=True):
         n = len(sub)
         assert len(dsub) == n and dsub.vertices.shape == (4 * n,) and dsub.indices.shape == (6 * n,)
@@ -57,6 +66,7 @@ def test_mesh_round_trip(layout: str, ao: int, mesher: str) -> None:
         assert (dsub.block() == np.repeat(sub.block, 4)).all()
         u = np.tile([0, 1, 1, 0], n) * np.repeat(sub.size[:, 0], 4)
         v = np.tile([0, 0, 1, 1], n) * np.repeat(sub.size[:, 1], 4)
+        assert dsub.vertices.dtype == want_dtype
         if layout == "compact":
             f = unpack_compact(dsub.vertices)
             assert (f["face"] == np.repeat(sub.face, 4)).all()
@@ -66,14 +76,22 @@ def test_mesh_round_trip(layout: str, ao: int, mesher: str) -> None:
         else:
             uv = dsub.vertices["uv"].astype(np.int64)
             assert (uv[:, 0] == u).all() and (uv[:, 1] == v).all()
+        if layout == "standard" and fmt == 1:
+            assert dsub.face() is None and dsub.tile() is None  # v1 standard vertices do not carry them
+        else:
+            face = dsub.face()
+            assert face is not None and (face == np.repeat(sub.face, 4)).all()
+        if layout == "standard" and fmt == 2:
+            tile = dsub.tile()
+            assert tile is not None and (tile == FACE_TILES[np.repeat(sub.block, 4), np.repeat(sub.face, 4)]).all()
         assert dsub.indices.dtype == np.uint16
 
 
 def test_header_layout_and_alignment() -> None:
     mesh = mesh_chunk(synthetic_padded(0, 0, 0))
-    for layout, stride in (("compact", 8), ("standard", 20)):
-        data = encode_mesh(mesh, COORD, layout=layout)
-        assert data[:4] == b"VXWM" and struct.unpack_from("<HHI", data, 4) == (1, 92, GENERATOR_VERSION)
+    for fmt, layout, stride in ((2, "compact", 8), (2, "standard", 24), (1, "compact", 8), (1, "standard", 20)):
+        data = encode_mesh(mesh, COORD, layout=layout, format=fmt)
+        assert data[:4] == b"VXWM" and struct.unpack_from("<HHI", data, 4) == (fmt, 92, GENERATOR_VERSION)
         assert struct.unpack_from("<iiiBBBBI", data, 12) == (
             3,
             -2,
@@ -125,15 +143,25 @@ def test_mesh_encoding_option_errors() -> None:
     with pytest.raises(OptionError) as e:
         encode_mesh(mesh, (1, 2))  # type: ignore[arg-type]
     assert e.value.field == "coord"
+    for bad in (0, 3, "2", True, 2.0):
+        with pytest.raises(OptionError) as e:
+            encode_mesh(mesh, COORD, format=bad)  # type: ignore[arg-type]
+        assert e.value.field == "format"
 
 
+@pytest.mark.parametrize("fmt", [2, 1])
 @pytest.mark.parametrize("padding", [0, 1])
-def test_voxel_round_trip(padding: int) -> None:
+def test_voxel_round_trip(padding: int, fmt: int) -> None:
     full = synthetic_padded(0, 0, 0)
     blocks = full if padding else np.ascontiguousarray(full[1:33, 1:33, 1:33])
-    data = encode_voxels(blocks, COORD, padding=padding)
+    data = encode_voxels(blocks, COORD, padding=padding, format=fmt)
     dec = decode_voxels(data)
     assert (dec.coord, dec.padding, dec.generator_version) == (COORD, padding, GENERATOR_VERSION)
+    assert dec.format_version == fmt
+    # Voxel payloads of the two versions differ in the version field only.
+    other = encode_voxels(blocks, COORD, padding=padding, format=3 - fmt)
+    assert data[:4] + data[6:] == other[:4] + other[6:] and struct.unpack_from("<H", data, 4) == (fmt,)
+    assert voxels_in_format(other, fmt) == data and voxels_in_format(data, fmt) is data
     assert dec.blocks.shape == blocks.shape and (dec.blocks == blocks).all()
     assert dec.palette.tolist() == sorted(set(blocks.reshape(-1).tolist()))
     assert len(data) % 4 == 0
@@ -162,12 +190,20 @@ def test_voxel_option_errors() -> None:
         assert e.value.field == field
     with pytest.raises(OptionError):
         encode_voxels(v.astype(np.int16), COORD, padding=1)  # type: ignore[arg-type]
+    with pytest.raises(OptionError) as e:
+        encode_voxels(v, COORD, padding=1, format=0)
+    assert e.value.field == "format"
+    for payload, fmt, field in ((encode_voxels(v, COORD, padding=1), 3, "format"), (b"VXWM" + bytes(40), 1, "payload")):
+        with pytest.raises(OptionError) as e:
+            voxels_in_format(payload, fmt)
+        assert e.value.field == field
 
 
-def test_frames_round_trip() -> None:
+@pytest.mark.parametrize("fmt", [2, 1])
+def test_frames_round_trip(fmt: int) -> None:
     v = random_padded(np.random.default_rng(1), (Block.STONE, Block.WATER), 0.2)
-    mesh = encode_mesh(mesh_chunk(v), COORD, layout="standard")
-    vox = encode_voxels(v, COORD, padding=1)
+    mesh = encode_mesh(mesh_chunk(v), COORD, layout="standard", format=fmt)
+    vox = encode_voxels(v, COORD, padding=1, format=fmt)
     odd = encode_voxels(np.zeros((34, 34, 34), np.uint8), (0, 0, 1), padding=1)
     stream = encode_frame(COORD, mesh, "mesh") + encode_frame(COORD, vox, FrameKind.VOXELS)
     stream += encode_frame((0, 0, 1), odd, "voxels")
@@ -178,6 +214,7 @@ def test_frames_round_trip() -> None:
         (ChunkCoord(0, 0, 1), FrameKind.VOXELS),
     ]
     assert [f.payload for f in frames] == [mesh, vox, odd]
+    assert decode_mesh(frames[0].payload).format_version == decode_voxels(frames[1].payload).format_version == fmt
     first, nxt = decode_frame(stream)
     assert nxt == FRAME_HEADER_SIZE + len(mesh) and nxt % 4 == 0 and first.payload == mesh
     assert len(stream) % 4 == 0
@@ -222,3 +259,34 @@ def test_fast_path_with_uint32_indices_matches_general_path() -> None:
     culled = mesh_chunk(checkerboard())  # 98,304 quads: uint32 indices
     as_greedy = ChunkMesh(culled.opaque, culled.cutout, culled.translucent, 4, "greedy")
     assert encode_mesh(culled, COORD)[92:] == encode_mesh(as_greedy, COORD)[92:]
+
+
+def test_standard_v2_vertices_say_the_compact_payloads_face_and_tile() -> None:
+    """The slow obvious check, on real terrain: vertex by vertex, the standard v2 payload's face and
+    tile are the compact payload's face bits and block id looked up in FACE_TILES (the two payloads
+    of one mesh list the same quads in the same order)."""
+    from worldgen import World
+
+    world = World("tiles")
+    for coord in ((0, 0, 0), (3, 1, -2), (-7, -1, 5)):
+        padded = world.chunk_voxels(*coord)
+        for mesher in ("culled", "greedy"):
+            mesh = mesh_chunk(padded, mesher=mesher)
+            compact = decode_mesh(encode_mesh(mesh, coord))
+            standard = decode_mesh(encode_mesh(mesh, coord, layout="standard"))
+            for cp, sp in zip(compact.passes, standard.passes, strict=True):
+                assert len(cp) == len(sp)
+                for w0, w1, vertex in zip(cp.vertices["w0"], cp.vertices["w1"], sp.vertices, strict=True):
+                    face, block = (int(w0) >> 18) & 7, int(w1) & 255
+                    assert vertex["face"] == face
+                    assert vertex["tile"] == FACE_TILES[block, face] != NO_TILE
+                    assert (vertex["uv"][2], vertex["uv"][3]) == (block, (int(w1) >> 8) & 255)
+
+
+def test_a_block_without_tiles_gets_tile_minus_one() -> None:
+    mesh = quads_mesh(2)
+    mesh.opaque.quads[1, 4] = 200  # an unregistered id (the mesher never makes one: it is air to it)
+    dec = decode_mesh(encode_mesh(mesh, COORD, layout="standard"))
+    assert dec.opaque.vertices["tile"].tolist() == [FACE_TILES[Block.STONE, 2]] * 4 + [-1.0] * 4
+    tile = dec.opaque.tile()
+    assert tile is not None and tile.tolist() == [int(FACE_TILES[Block.STONE, 2])] * 4 + [NO_TILE] * 4

@@ -21,6 +21,7 @@ def test_public_names_are_pinned() -> None:
             "AO_LEVELS", "DEFAULT_AO", "DEFAULT_LAYOUT", "DEFAULT_MESHER", "DEFAULT_PADDING", "LAYOUTS",
             "MESHERS", "PADDINGS", "AoLevels", "Layout", "MeshOptions", "Mesher", "check_ao", "check_layout",
             "check_mesher", "check_padding", "parse_padding",
+            "DEFAULT_FORMAT", "FORMATS", "WireFormat", "check_format", "parse_format",
             # worldgen.pipeline
             "Timings", "VoxelSource", "mesh_payload", "voxels_payload",
         ]

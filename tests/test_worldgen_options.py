@@ -15,17 +15,21 @@ from worldgen.meshing import mesh_chunk
 from worldgen.options import (
     AO_LEVELS,
     DEFAULT_AO,
+    DEFAULT_FORMAT,
     DEFAULT_LAYOUT,
     DEFAULT_MESHER,
     DEFAULT_PADDING,
+    FORMATS,
     LAYOUTS,
     MESHERS,
     PADDINGS,
     MeshOptions,
     check_ao,
+    check_format,
     check_layout,
     check_mesher,
     check_padding,
+    parse_format,
     parse_padding,
 )
 
@@ -35,6 +39,7 @@ WRONG_TEXT = ["", " compact", "compact ", "Compact", "COMPACT", "compact\n", "cu
 WRONG_AO = [2, 5, 0, -4, 3.0, 4.0, True, False, "04", "4.0", "3.0", " 4", "4 ", "+4", "-3", "4\n", "", "four",
             b"4", [4], None, np.float64(4)]  # fmt: skip
 WRONG_PADDING = [2, -1, 1.0, True, False, "01", "1.0", " 1", "+1", "", b"1", [1], np.float32(0)]
+WRONG_FORMAT = [0, 3, -2, 2.0, 1.0, True, False, "02", "2.0", " 2", "+2", "v2", "", b"2", [2], np.float64(2)]
 
 
 def test_vocabulary() -> None:
@@ -42,8 +47,11 @@ def test_vocabulary() -> None:
     assert AO_LEVELS == (4, 3)
     assert MESHERS == ("culled", "greedy")
     assert PADDINGS == (0, 1)
+    assert FORMATS == (1, 2)
     assert (DEFAULT_LAYOUT, DEFAULT_AO, DEFAULT_MESHER, DEFAULT_PADDING) == ("compact", 4, "culled", 1)
+    assert DEFAULT_FORMAT == wire.FORMAT_VERSION == FORMATS[-1] == 2
     assert worldgen.MeshOptions is MeshOptions and worldgen.parse_padding is parse_padding
+    assert worldgen.parse_format is parse_format and worldgen.check_format is check_format
 
 
 def test_wire_codes_are_the_vocabulary_order() -> None:
@@ -61,21 +69,24 @@ def test_wire_codes_are_the_vocabulary_order() -> None:
 def test_mesh_options_defaults_and_fields() -> None:
     """The server's MeshOptions has exactly these fields and defaults; it is frozen and hashable."""
     opts = MeshOptions()
-    assert (opts.layout, opts.ao, opts.mesher) == ("compact", 4, "culled")
-    assert [f.name for f in dataclasses.fields(MeshOptions)] == ["layout", "ao", "mesher"]
+    assert (opts.layout, opts.ao, opts.mesher, opts.format) == ("compact", 4, "culled", 2)
+    assert [f.name for f in dataclasses.fields(MeshOptions)] == ["layout", "ao", "mesher", "format"]
     with pytest.raises(dataclasses.FrozenInstanceError):
         opts.ao = 3  # type: ignore[misc]
-    assert hash(MeshOptions(ao=3)) == hash(MeshOptions("compact", 3, "culled"))
+    assert hash(MeshOptions(ao=3)) == hash(MeshOptions("compact", 3, "culled", 2))
+    assert MeshOptions(format=1) != MeshOptions()
 
 
+@pytest.mark.parametrize("fmt", FORMATS)
 @pytest.mark.parametrize("layout", LAYOUTS)
 @pytest.mark.parametrize("ao", AO_LEVELS)
 @pytest.mark.parametrize("mesher", MESHERS)
-def test_every_accepted_combination(layout: str, ao: int, mesher: str) -> None:
-    want = MeshOptions(layout, ao, mesher)  # type: ignore[arg-type]
-    assert MeshOptions.parse(layout, ao, mesher) == want
-    assert MeshOptions.parse(layout, str(ao), mesher) == want
+def test_every_accepted_combination(layout: str, ao: int, mesher: str, fmt: int) -> None:
+    want = MeshOptions(layout, ao, mesher, fmt)  # type: ignore[arg-type]
+    assert MeshOptions.parse(layout, ao, mesher, fmt) == want
+    assert MeshOptions.parse(layout, str(ao), mesher, str(fmt)) == want
     assert (check_layout(layout), check_ao(ao), check_mesher(mesher)) == (layout, ao, mesher)
+    assert check_format(fmt) == parse_format(fmt) == parse_format(str(fmt)) == fmt
 
 
 def test_parse_takes_none_as_the_default() -> None:
@@ -83,7 +94,10 @@ def test_parse_takes_none_as_the_default() -> None:
     assert MeshOptions.parse("standard", None, None) == MeshOptions(layout="standard")
     assert MeshOptions.parse(None, "3", None) == MeshOptions(ao=3)
     assert MeshOptions.parse(None, None, "greedy") == MeshOptions(mesher="greedy")
+    assert MeshOptions.parse(None, None, None, "1") == MeshOptions(format=1)
+    assert MeshOptions.parse(None, None, None, None) == MeshOptions(format=2)
     assert parse_padding(None) == DEFAULT_PADDING == 1
+    assert parse_format(None) == DEFAULT_FORMAT == 2
 
 
 def test_padding_accepted_values() -> None:
@@ -97,6 +111,8 @@ def test_numpy_integers_become_ints() -> None:
     assert opts == MeshOptions(ao=3) and type(opts.ao) is int
     assert type(check_ao(np.uint8(4))) is int and type(check_padding(np.int32(0))) is int
     assert MeshOptions.parse(None, np.int16(4), None) == MeshOptions()  # type: ignore[arg-type]
+    opts = MeshOptions(format=np.uint8(1))  # type: ignore[arg-type]
+    assert opts == MeshOptions(format=1) and type(opts.format) is int and type(check_format(np.int64(2))) is int
 
 
 @pytest.mark.parametrize("value", [*WRONG_TEXT, None, 0, b"compact", ["compact"]])
@@ -138,9 +154,23 @@ def test_wrong_ao_names_ao(value: object) -> None:
         assert e.value.field == "ao"
 
 
+@pytest.mark.parametrize("value", WRONG_FORMAT)
+def test_wrong_format_names_format(value: object) -> None:
+    for make in (check_format, parse_format, lambda v: MeshOptions(format=v)):
+        with pytest.raises(OptionError) as e:
+            make(value)
+        assert e.value.field == "format"
+    if value is not None:
+        with pytest.raises(OptionError) as e:
+            MeshOptions.parse(None, None, None, value)  # type: ignore[arg-type]
+        assert e.value.field == "format"
+
+
 def test_typed_checks_refuse_text() -> None:
-    """From Python, ao and padding are integers: only parse_* read the texts "3", "4", "0", "1"."""
-    for value, check, field in (("4", check_ao, "ao"), ("3", check_ao, "ao"), ("1", check_padding, "padding")):
+    """From Python, ao, padding and format are integers: only parse_* read the texts "3", "4", "0", "1", "2"."""
+    for value, check, field in (
+        ("4", check_ao, "ao"), ("3", check_ao, "ao"), ("1", check_padding, "padding"), ("2", check_format, "format"),
+    ):  # fmt: skip
         with pytest.raises(OptionError) as e:
             check(value)
         assert e.value.field == field
@@ -167,7 +197,12 @@ def test_parse_names_the_first_wrong_field() -> None:
 
 def test_world_refuses_what_options_refuse(world: World) -> None:
     """World and the pipeline check options before any fill, with the same vocabulary."""
-    for kwargs, field in (({"layout": "Compact"}, "layout"), ({"ao": 4.0}, "ao"), ({"mesher": "greedy "}, "mesher")):
+    for kwargs, field in (
+        ({"layout": "Compact"}, "layout"),
+        ({"ao": 4.0}, "ao"),
+        ({"mesher": "greedy "}, "mesher"),
+        ({"format": 3}, "format"),
+    ):
         with pytest.raises(OptionError) as e:
             world.chunk_mesh(0, 0, 0, **kwargs)  # type: ignore[arg-type]
         assert e.value.field == field
@@ -175,6 +210,9 @@ def test_world_refuses_what_options_refuse(world: World) -> None:
         with pytest.raises(OptionError) as e:
             world.chunk_voxels_encoded(0, 0, 0, padding=p)  # type: ignore[arg-type]
         assert e.value.field == "padding"
+    with pytest.raises(OptionError) as e:
+        world.chunk_voxels_encoded(0, 0, 0, format="2")  # type: ignore[arg-type]
+    assert e.value.field == "format"
     with pytest.raises(OptionError) as e:
         wire.encode_mesh(mesh_chunk(np.zeros((34, 34, 34), np.uint8)), (0, 0, 0), layout="std")
     assert e.value.field == "layout"

@@ -36,7 +36,9 @@ position_like = st.fixed_dictionaries(
     {"type": st.sampled_from(["position", "ack", "ping", "nope"])},
     optional={
         k: field_values
-        for k in ("cx", "cy", "cz", "radius", "vradius", "dir", "layout", "ao", "mesher", "window", "seq", "n", "zz")
+        for k in (
+            "cx", "cy", "cz", "radius", "vradius", "dir", "layout", "ao", "mesher", "format", "window", "seq", "n", "zz"
+        )
     },
 )
 
@@ -81,11 +83,13 @@ def test_message_shaped_objects_parse_or_name_the_bad_field(msg: dict[str, Any])
 
 
 def test_a_valid_position_keeps_unspecified_options_and_window() -> None:
-    opts = MeshOptions(layout="standard", ao=3, mesher="greedy")
+    opts = MeshOptions(layout="standard", ao=3, mesher="greedy", format=1)
     pos = parse_message('{"type":"position","cx":1,"cy":2,"cz":3,"radius":4}', SETTINGS, opts, 5)
     assert isinstance(pos, Position)
     assert pos.opts == opts and pos.window == 5 and pos.direction is None
     assert pos.region.vradius == min(4, SETTINGS.stream_default_vradius)
+    pos = parse_message('{"type":"position","cx":1,"cy":2,"cz":3,"radius":4,"format":2}', SETTINGS, opts, 5)
+    assert isinstance(pos, Position) and pos.opts == MeshOptions(layout="standard", ao=3, mesher="greedy")
 
 
 def test_oversize_is_refused_before_parsing() -> None:

@@ -2,7 +2,7 @@
 
 Data flow: ``World(seed)`` -> climate fields -> height, biome -> padded chunk of block ids (34^3)
 -> mesher (culling, ambient occlusion) -> wire-format bytes (``worldgen.pipeline``). The chunk options
-(layout, ao, mesher, padding) are defined in ``worldgen.options``. This package never imports the
+(layout, ao, mesher, padding, format) are defined in ``worldgen.options``. This package never imports the
 web layer and never reads the environment: configuration arrives as arguments.
 """
 
@@ -26,9 +26,11 @@ from .meshing import ChunkMesh, mesh_chunk
 from .options import (
     AO_LEVELS,
     DEFAULT_AO,
+    DEFAULT_FORMAT,
     DEFAULT_LAYOUT,
     DEFAULT_MESHER,
     DEFAULT_PADDING,
+    FORMATS,
     LAYOUTS,
     MESHERS,
     PADDINGS,
@@ -36,10 +38,13 @@ from .options import (
     Layout,
     Mesher,
     MeshOptions,
+    WireFormat,
     check_ao,
+    check_format,
     check_layout,
     check_mesher,
     check_padding,
+    parse_format,
     parse_padding,
 )
 from .pipeline import Timings, VoxelSource, mesh_payload, voxels_payload
@@ -57,9 +62,11 @@ __all__ = [
     "CHUNK_Y_RANGE",
     "CHUNK_Z_RANGE",
     "DEFAULT_AO",
+    "DEFAULT_FORMAT",
     "DEFAULT_LAYOUT",
     "DEFAULT_MESHER",
     "DEFAULT_PADDING",
+    "FORMATS",
     "GENERATOR_VERSION",
     "LAYOUTS",
     "MESHERS",
@@ -85,15 +92,18 @@ __all__ = [
     "SeedError",
     "Timings",
     "VoxelSource",
+    "WireFormat",
     "World",
     "WorldgenError",
     "check_ao",
     "check_chunk_coord",
+    "check_format",
     "check_layout",
     "check_mesher",
     "check_padding",
     "mesh_chunk",
     "mesh_payload",
+    "parse_format",
     "parse_padding",
     "seed_to_int",
     "voxels_payload",

@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from .coords import ChunkCoord
 from .meshing import mesh_chunk
-from .options import DEFAULT_PADDING, MeshOptions, check_padding
+from .options import DEFAULT_FORMAT, DEFAULT_PADDING, MeshOptions, check_format, check_padding
 from .wire import encode_mesh, encode_voxels
 
 __all__ = ["MESH_STAGES", "VOXEL_STAGES", "Timings", "VoxelSource", "mesh_payload", "voxels_payload"]
@@ -48,15 +48,15 @@ def mesh_payload(
     *,
     timings: Timings | None = None,
 ) -> bytes:
-    """The wire v1 mesh payload of chunk ``coord``: its padded chunk from ``source``, meshed and
-    encoded as ``options`` say."""
+    """The mesh payload of chunk ``coord``: its padded chunk from ``source``, meshed and encoded as
+    ``options`` say (their ``format`` is the wire format version)."""
     cx, cy, cz = coord
     t0 = perf_counter()
     padded = source.chunk_voxels(cx, cy, cz, padding=1)
     t1 = perf_counter()
     mesh = mesh_chunk(padded, ao=options.ao, mesher=options.mesher)
     t2 = perf_counter()
-    data = encode_mesh(mesh, coord, layout=options.layout)
+    data = encode_mesh(mesh, coord, layout=options.layout, format=options.format)
     t3 = perf_counter()
     if timings is not None:
         timings("fill", t1 - t0)
@@ -70,15 +70,18 @@ def voxels_payload(
     coord: ChunkCoord | tuple[int, int, int],
     padding: int = DEFAULT_PADDING,
     *,
+    format: int = DEFAULT_FORMAT,
     timings: Timings | None = None,
 ) -> bytes:
-    """The wire v1 voxel payload of chunk ``coord`` with ``padding`` (0 or 1) voxels of apron."""
+    """The voxel payload of chunk ``coord`` with ``padding`` (0 or 1) voxels of apron, in wire format
+    ``format`` (2 or 1)."""
     padding = check_padding(padding)
+    version = check_format(format)
     cx, cy, cz = coord
     t0 = perf_counter()
     blocks = source.chunk_voxels(cx, cy, cz, padding=padding)
     t1 = perf_counter()
-    data = encode_voxels(blocks, coord, padding=padding)
+    data = encode_voxels(blocks, coord, padding=padding, format=version)
     t2 = perf_counter()
     if timings is not None:
         timings("fill", t1 - t0)

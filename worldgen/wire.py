@@ -1,9 +1,14 @@
-"""Wire format v1: chunk meshes, chunk voxels and stream frames, byte by byte.
+"""Wire format v2 (and v1): chunk meshes, chunk voxels and stream frames, byte by byte.
 
 Everything is little-endian. Offsets are in bytes from the start of the payload. Every section starts
-on a 4-byte boundary; padding bytes are zero. Writers set reserved fields to zero and v1 readers reject
+on a 4-byte boundary; padding bytes are zero. Writers set reserved fields to zero and readers reject
 non-zero reserved fields, so a later version cannot be misread. ``docs/wire-format.md`` is the same
 specification for client authors, with a worked example.
+
+Version 2 differs from version 1 only in the standard vertex (24 bytes instead of 20: it also carries
+the face id and the texture tile) and in the ``format_version`` fields; compact vertices, voxel
+payloads and frames are otherwise byte for byte the same. Both versions are written
+(``format=`` of the encoders, :data:`worldgen.options.FORMATS`) and read.
 
 Mesh payload (magic ``VXWM``)
 =============================
@@ -12,7 +17,7 @@ Header, 92 bytes::
 
     off size type    field
       0    4 bytes   magic            b"VXWM"
-      4    2 u16     format_version   1
+      4    2 u16     format_version   2 (or 1)
       6    2 u16     header_size      92
       8    4 u32     generator_version
      12    4 i32     cx               chunk coordinates
@@ -21,7 +26,7 @@ Header, 92 bytes::
      24    1 u8      layout           0 = compact, 1 = standard
      25    1 u8      ao               4 (0fps, levels 0..3) or 3 (the seed's variant, levels 1..3)
      26    1 u8      mesher           0 = culled, 1 = greedy
-     27    1 u8      vertex_stride    8 (compact) or 20 (standard)
+     27    1 u8      vertex_stride    8 (compact) or 24 (standard; 20 in version 1)
      28    4 u32     total_size       size of the whole payload, header included
      32   60         3 sub-mesh records of 20 bytes: opaque, cutout, translucent
 
@@ -54,8 +59,12 @@ Compact vertex (8 bytes: two u32 words)::
             23-24  AO level of this corner
             25-31  reserved (0)
 
-Standard vertex (20 bytes): ``float32 x, y, z`` then ``float16 u, v, block id, ao_packed``
-(Unity POSITION float32x3 + TEXCOORD0 float16x4; three.js ``position`` + a 4-component ``uv``).
+Standard vertex (24 bytes): ``float32 x, y, z``, ``float16 u, v, block id, ao_packed``, then
+``float16 face, tile`` (Unity POSITION float32x3 + TEXCOORD0 float16x4 + TEXCOORD1 float16x2;
+three.js ``position`` + a 4-component ``uv`` + a 2-component ``uv1``). Every half holds an integer
+value: ``tile`` is ``worldgen.blocks.FACE_TILES[block, face]``, or -1 where that is ``NO_TILE``.
+Version 1's standard vertex is the first 20 bytes of these. A compact vertex's tile is
+``FACE_TILES[block, face]`` of its own fields.
 
 Voxel payload (magic ``VXWV``)
 ==============================
@@ -63,7 +72,7 @@ Voxel payload (magic ``VXWV``)
 Header, 32 bytes::
 
       0    4 bytes   magic            b"VXWV"
-      4    2 u16     format_version   1
+      4    2 u16     format_version   2 (or 1)
       6    2 u16     header_size      32
       8    4 u32     generator_version
      12   12 i32x3   cx, cy, cz
@@ -104,16 +113,18 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
+from .blocks import FACE_TILES, NO_TILE
 from .coords import CHUNK_SIZE, CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE, ChunkCoord, check_chunk_coord
 from .errors import DecodeError, OptionError
 from .meshing import CORNER_K0, CORNER_KU, CORNER_KV, FLIP_TABLE, PASSES, ChunkMesh, mesh_chunk
-from .options import AO_LEVELS, DEFAULT_LAYOUT, LAYOUTS, MESHERS, check_layout
+from .options import AO_LEVELS, DEFAULT_FORMAT, DEFAULT_LAYOUT, FORMATS, LAYOUTS, MESHERS, check_format, check_layout
 from .version import GENERATOR_VERSION
 
 __all__ = [
     "COMPACT_VERTEX",
     "FORMAT_VERSION",
     "STANDARD_VERTEX",
+    "STANDARD_VERTEX_V1",
     "DecodedMesh",
     "DecodedSubMesh",
     "DecodedVoxels",
@@ -127,18 +138,21 @@ __all__ = [
     "encode_mesh",
     "encode_voxels",
     "unpack_compact",
+    "voxels_in_format",
     "warm_up_kernels",
 ]
 
-FORMAT_VERSION: Final = 1
+FORMAT_VERSION: Final = DEFAULT_FORMAT  # the newest version, written by default; every one of FORMATS is read
 # The header's layout and mesher bytes are indices into worldgen.options.LAYOUTS and MESHERS.
 MESH_MAGIC: Final = b"VXWM"
 VOXEL_MAGIC: Final = b"VXWV"
 FRAME_MAGIC: Final = b"VXWF"
 
 COMPACT_VERTEX: Final = np.dtype([("w0", "<u4"), ("w1", "<u4")])
-STANDARD_VERTEX: Final = np.dtype([("position", "<f4", (3,)), ("uv", "<f2", (4,))])
-_STRIDES: Final = (COMPACT_VERTEX.itemsize, STANDARD_VERTEX.itemsize)  # 8, 20
+STANDARD_VERTEX_V1: Final = np.dtype([("position", "<f4", (3,)), ("uv", "<f2", (4,))])
+STANDARD_VERTEX: Final = np.dtype([("position", "<f4", (3,)), ("uv", "<f2", (4,)), ("face", "<f2"), ("tile", "<f2")])
+_VERTEX: Final = {1: (COMPACT_VERTEX, STANDARD_VERTEX_V1), 2: (COMPACT_VERTEX, STANDARD_VERTEX)}  # [format][layout]
+_STRIDES: Final = {v: tuple(d.itemsize for d in dtypes) for v, dtypes in _VERTEX.items()}  # (8, 20), (8, 24)
 
 _MESH_HEAD = struct.Struct("<4sHHIiiiBBBBI")
 _SUB = struct.Struct("<IIIIB3s")
@@ -154,6 +168,18 @@ _ZERO3: Final = b"\0\0\0"
 
 # float16 bit patterns of 0..255: numba has no float16, and every half written is such an integer.
 _F16_BITS = np.arange(256, dtype=np.float16).view(np.uint16).copy()
+MAX_TILE: Final = 2047  # float16 holds every integer up to 2048 exactly
+
+
+def _tile_halves() -> npt.NDArray[np.uint16]:
+    """float16 bits of FACE_TILES[block, face], -1 for NO_TILE: the standard vertex's tile half."""
+    tiles = FACE_TILES.astype(np.float32)
+    assert int(FACE_TILES[FACE_TILES != NO_TILE].max()) <= MAX_TILE
+    tiles[FACE_TILES == NO_TILE] = -1.0
+    return np.ascontiguousarray(tiles.astype(np.float16).view(np.uint16))
+
+
+_TILE_F16 = _tile_halves()
 
 U8 = npt.NDArray[np.uint8]
 
@@ -163,7 +189,7 @@ def _pad4(n: int) -> int:
 
 
 _SCRATCH = threading.local()
-_SCRATCH_MAX = 16 << 20  # the largest payload (every face of a 32^3 chunk, standard layout) is ~21 MB
+_SCRATCH_MAX = 16 << 20  # the largest payload (every face of a 32^3 chunk, standard layout) is ~24 MB
 
 
 def _scratch(size: int) -> U8:
@@ -285,7 +311,8 @@ def warm_up_kernels() -> None:
         for mesher in MESHERS:
             mesh = mesh_chunk(single, ao=ao, mesher=mesher)
             for layout in LAYOUTS:
-                decode_mesh(encode_mesh(mesh, (0, 0, 0), layout=layout))
+                for version in FORMATS:
+                    decode_mesh(encode_mesh(mesh, (0, 0, 0), layout=layout, format=version))
     big = mesh_chunk(checker)
     for layout in LAYOUTS:
         encode_mesh(big, (0, 0, 0), layout=layout)
@@ -343,7 +370,8 @@ def _fill_compact_unit(quads64, verts32, idx32, wide):  # type: ignore[no-untype
 def _encode_unit(q0, q1, q2, out, head):  # type: ignore[no-untyped-def]  # pragma: no cover - numba
     """The whole compact payload of a mesh of 1x1 quads, header included, into ``out``: its size.
 
-    ``head``: the header's u32 words 2..6 (generator version, cx, cy, cz, layout/ao/mesher/stride).
+    ``head``: the header's u32 words 1..6 (format version/header size, generator version, cx, cy, cz,
+    layout/ao/mesher/stride).
     The section layout is computed here, so the common payload costs a single call from Python.
     Returns -1 if a quad is not 1x1. ``out`` must hold 92 + 56 bytes a quad.
     """
@@ -371,21 +399,26 @@ def _encode_unit(q0, q1, q2, out, head):  # type: ignore[no-untyped-def]  # prag
         ):
             return -1
     out32[0] = 0x4D575856  # b"VXWM"
-    out32[1] = FORMAT_VERSION | (MESH_HEADER_SIZE << 16)
-    for w in range(5):
-        out32[2 + w] = head[w]
+    for w in range(6):
+        out32[1 + w] = head[w]
     out32[7] = cursor
     return cursor
 
 
 @njit(cache=True)
-def _fill_standard(quads, k0, ku, kv, flip, f16, pos, uv, idx):  # type: ignore[no-untyped-def]  # pragma: no cover
+def _fill_standard(quads, k0, ku, kv, flip, f16, tiles, pos, uv, idx):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Standard vertices: ``pos`` and ``uv`` are float32 and uint16 views of the vertex section, 5 and
+    10 per vertex (version 1) or 6 and 12 (version 2: halves 10, 11 are the face and the tile)."""
+    v2 = uv.shape[1] == 12
     for q in range(quads.shape[0]):
         f = quads[q, 3]
+        b = quads[q, 4]
         su = np.int64(quads[q, 5])
         sv = np.int64(quads[q, 6])
-        hb = f16[quads[q, 4]]
+        hb = f16[b]
         hp = f16[quads[q, 7]]
+        hf = f16[f]
+        ht = tiles[b, f]
         for c in range(4):
             v4 = 4 * q + c
             for ax in range(3):
@@ -394,6 +427,9 @@ def _fill_standard(quads, k0, ku, kv, flip, f16, pos, uv, idx):  # type: ignore[
             uv[v4, 7] = f16[sv] if c >= 2 else 0
             uv[v4, 8] = hb
             uv[v4, 9] = hp
+            if v2:
+                uv[v4, 10] = hf
+                uv[v4, 11] = ht
         _fill_indices(idx, q, flip[quads[q, 7]])
 
 
@@ -409,32 +445,42 @@ def _fill_indices(idx, q, flipped):  # type: ignore[no-untyped-def]  # pragma: n
         idx[i + 3], idx[i + 4], idx[i + 5] = b, b + 2, b + 3
 
 
-def _encode_culled_compact(mesh: ChunkMesh, cc: tuple[int, int, int]) -> bytes | None:
+def _encode_culled_compact(mesh: ChunkMesh, cc: tuple[int, int, int], version: int) -> bytes | None:
     """The compact payload of a culled mesh in one kernel call, or None for the general path (quads
     not all 1x1, or arrays that are not the mesher's own writable C-contiguous ones)."""
     q0, q1, q2 = _plain(mesh.opaque.quads), _plain(mesh.cutout.quads), _plain(mesh.translucent.quads)
     if q0 is None or q1 is None or q2 is None:
         return None
-    # Header bytes 24..27: layout 0 (compact), ao, mesher 0 (culled), vertex stride 8.
-    head = (GENERATOR_VERSION, cc[0] & 0xFFFFFFFF, cc[1] & 0xFFFFFFFF, cc[2] & 0xFFFFFFFF, mesh.ao << 8 | 8 << 24)
+    # Header bytes 4..7: format version, header size; 24..27: layout 0 (compact), ao, mesher 0
+    # (culled), vertex stride 8.
+    head = (
+        version | MESH_HEADER_SIZE << 16, GENERATOR_VERSION, cc[0] & 0xFFFFFFFF, cc[1] & 0xFFFFFFFF,
+        cc[2] & 0xFFFFFFFF, mesh.ao << 8 | 8 << 24,
+    )  # fmt: skip
     buf = _scratch(MESH_HEADER_SIZE + 56 * (q0.shape[0] + q1.shape[0] + q2.shape[0]))
     size = _encode_unit(q0, q1, q2, buf, head)
     return None if size < 0 else buf[:size].tobytes()
 
 
 def encode_mesh(
-    mesh: ChunkMesh, coord: ChunkCoord | tuple[int, int, int], *, layout: str = DEFAULT_LAYOUT
+    mesh: ChunkMesh,
+    coord: ChunkCoord | tuple[int, int, int],
+    *,
+    layout: str = DEFAULT_LAYOUT,
+    format: int = FORMAT_VERSION,
 ) -> bytes:
-    """Encode a chunk mesh as a wire v1 mesh payload (``layout`` ``"compact"`` or ``"standard"``)."""
+    """Encode a chunk mesh as a mesh payload of wire format ``format`` (2, the default, or 1), in
+    ``layout`` ``"compact"`` or ``"standard"``."""
     lay = LAYOUTS.index(check_layout(layout))
+    version = check_format(format)
     if not isinstance(mesh, ChunkMesh):
         raise OptionError("mesh", f"must be a ChunkMesh, got {type(mesh).__name__}")
     cc = _coord(coord)
     if lay == 0 and mesh.mesher == "culled" and mesh.ao in AO_LEVELS:
-        payload = _encode_culled_compact(mesh, cc)
+        payload = _encode_culled_compact(mesh, cc, version)
         if payload is not None:
             return payload
-    stride = _STRIDES[lay]
+    stride = _STRIDES[version][lay]
     fields: list[int] = []
     cursor = MESH_HEADER_SIZE
     for sub in mesh.passes:
@@ -445,12 +491,12 @@ def encode_mesh(
         ioff = _pad4(voff + vc * stride)
         cursor = _pad4(ioff + ic * isz)
         fields += (vc, ic, voff, ioff, isz)
-    # Every byte is written below: sections are multiples of 4 (8 or 20 per vertex, 12 or 24 per quad
-    # of indices), so there is no alignment gap to clear.
+    # Every byte is written below: sections are multiples of 4 (8, 20 or 24 per vertex, 12 or 24 per
+    # quad of indices), so there is no alignment gap to clear.
     buf = _scratch(cursor)
     _MESH_HEADER.pack_into(
         memoryview(buf),  # type: ignore[arg-type]  # numpy arrays are buffers; the stubs disagree
-        0, MESH_MAGIC, FORMAT_VERSION, MESH_HEADER_SIZE, GENERATOR_VERSION, *cc,
+        0, MESH_MAGIC, version, MESH_HEADER_SIZE, GENERATOR_VERSION, *cc,
         lay, mesh.ao, MESHERS.index(mesh.mesher), stride, cursor, *fields,
     )  # fmt: skip
     for p, sub in enumerate(mesh.passes):
@@ -469,15 +515,16 @@ def encode_mesh(
             verts = vbytes.view(np.uint32).reshape(vc, 2)
             _fill_compact(sub.quads, _W0_BASE, _W0_KU, _W0_KV, FLIP_TABLE, verts, idx)
         else:
-            pos = vbytes.view(np.float32).reshape(vc, 5)  # words 0..2; the halves are words 3..4
-            uv = vbytes.view(np.uint16).reshape(vc, 10)  # halves 6..9
-            _fill_standard(sub.quads, CORNER_K0, CORNER_KU, CORNER_KV, FLIP_TABLE, _F16_BITS, pos, uv, idx)
+            pos = vbytes.view(np.float32).reshape(vc, stride // 4)  # words 0..2; the halves follow
+            uv = vbytes.view(np.uint16).reshape(vc, stride // 2)  # halves 6..9 (and 10..11 in v2)
+            _fill_standard(sub.quads, CORNER_K0, CORNER_KU, CORNER_KV, FLIP_TABLE, _F16_BITS, _TILE_F16, pos, uv, idx)
     return buf.tobytes()
 
 
 @dataclass(frozen=True, slots=True)
 class DecodedSubMesh:
-    """One decoded pass: ``vertices`` (:data:`COMPACT_VERTEX` or :data:`STANDARD_VERTEX`) and indices."""
+    """One decoded pass: ``vertices`` (:data:`COMPACT_VERTEX`, :data:`STANDARD_VERTEX` or, from a
+    version 1 payload, :data:`STANDARD_VERTEX_V1`) and indices."""
 
     vertices: npt.NDArray[np.void]
     indices: npt.NDArray[np.uint16] | npt.NDArray[np.uint32]
@@ -488,22 +535,40 @@ class DecodedSubMesh:
 
     def positions(self) -> npt.NDArray[np.float32]:
         """``float32[n_vertices, 3]`` local positions, whatever the layout."""
-        if self.vertices.dtype == STANDARD_VERTEX:
+        if self.vertices.dtype != COMPACT_VERTEX:
             return np.asarray(self.vertices["position"], np.float32)
         f = unpack_compact(self.vertices)
         return np.stack([f["x"], f["y"], f["z"]], axis=1).astype(np.float32)
 
     def ao_packed(self) -> npt.NDArray[np.uint8]:
         """``uint8[n_vertices]`` packed AO byte of each vertex, whatever the layout."""
-        if self.vertices.dtype == STANDARD_VERTEX:
+        if self.vertices.dtype != COMPACT_VERTEX:
             return self.vertices["uv"][:, 3].astype(np.uint8)
         return unpack_compact(self.vertices)["ao_packed"]
 
     def block(self) -> npt.NDArray[np.uint8]:
         """``uint8[n_vertices]`` block id of each vertex, whatever the layout."""
-        if self.vertices.dtype == STANDARD_VERTEX:
+        if self.vertices.dtype != COMPACT_VERTEX:
             return self.vertices["uv"][:, 2].astype(np.uint8)
         return unpack_compact(self.vertices)["block"]
+
+    def face(self) -> npt.NDArray[np.uint8] | None:
+        """``uint8[n_vertices]`` face id of each vertex; None for a version 1 standard payload,
+        which does not carry it."""
+        if self.vertices.dtype == COMPACT_VERTEX:
+            return unpack_compact(self.vertices)["face"]
+        if self.vertices.dtype == STANDARD_VERTEX:
+            return self.vertices["face"].astype(np.uint8)
+        return None
+
+    def tile(self) -> npt.NDArray[np.uint16] | None:
+        """``uint16[n_vertices]`` texture tile of each vertex (``NO_TILE`` where the payload says -1),
+        from a version 2 standard payload; None otherwise (a compact vertex's tile is
+        ``worldgen.blocks.FACE_TILES[block, face]``)."""
+        if self.vertices.dtype != STANDARD_VERTEX:
+            return None
+        t = self.vertices["tile"].astype(np.int32)
+        return np.where(t < 0, NO_TILE, t).astype(np.uint16)
 
 
 @dataclass(frozen=True, slots=True)
@@ -568,6 +633,16 @@ def _check_vertices(name: str, layout: int, verts: npt.NDArray[np.void]) -> None
             raise DecodeError(f"{name}.vertices", f"a position is not a number in 0..{CHUNK_SIZE}")
         if not np.isfinite(verts["uv"]).all():
             raise DecodeError(f"{name}.vertices", "a uv component is not finite")
+        if verts.dtype == STANDARD_VERTEX:
+            if not _integers_in(verts["face"], 0, 5):
+                raise DecodeError(f"{name}.vertices", "face is not an integer 0..5")
+            if not _integers_in(verts["tile"], -1, MAX_TILE):
+                raise DecodeError(f"{name}.vertices", f"tile is not an integer -1..{MAX_TILE}")
+
+
+def _integers_in(halves: npt.NDArray[np.float16], lo: int, hi: int) -> bool:
+    """Whether every (finite) half is an integer in lo..hi."""
+    return bool(((halves == np.round(halves)) & (halves >= lo) & (halves <= hi)).all())
 
 
 def decode_mesh(data: bytes | bytearray | memoryview) -> DecodedMesh:
@@ -577,8 +652,8 @@ def decode_mesh(data: bytes | bytearray | memoryview) -> DecodedMesh:
     magic, version, hsize, gen, cx, cy, cz, lay, ao, mesher, stride, total = _MESH_HEAD.unpack_from(mv)
     if magic != MESH_MAGIC:
         raise DecodeError("magic", f"expected {MESH_MAGIC!r}, got {bytes(magic)!r}")
-    if version != FORMAT_VERSION:
-        raise DecodeError("format_version", f"expected {FORMAT_VERSION}, got {version}")
+    if version not in FORMATS:
+        raise DecodeError("format_version", f"expected 1 or 2, got {version}")
     if hsize != MESH_HEADER_SIZE:
         raise DecodeError("header_size", f"expected {MESH_HEADER_SIZE}, got {hsize}")
     if lay >= len(LAYOUTS):
@@ -587,11 +662,12 @@ def decode_mesh(data: bytes | bytearray | memoryview) -> DecodedMesh:
         raise DecodeError("ao", f"expected 4 or 3, got {ao}")
     if mesher >= len(MESHERS):
         raise DecodeError("mesher", f"expected 0 (culled) or 1 (greedy), got {mesher}")
-    if stride != _STRIDES[lay]:
-        raise DecodeError("vertex_stride", f"expected {_STRIDES[lay]} for {LAYOUTS[lay]}, got {stride}")
+    if stride != _STRIDES[version][lay]:
+        want = _STRIDES[version][lay]
+        raise DecodeError("vertex_stride", f"expected {want} for {LAYOUTS[lay]} in version {version}, got {stride}")
     if total != len(mv):
         raise DecodeError("total_size", f"header says {total} bytes, payload has {len(mv)}")
-    dtype = COMPACT_VERTEX if lay == 0 else STANDARD_VERTEX
+    dtype = _VERTEX[version][lay]
     cursor = MESH_HEADER_SIZE
     subs = []
     for p, name in enumerate(PASSES):
@@ -647,10 +723,14 @@ def _runs(flat, index_of, max_run):  # type: ignore[no-untyped-def]  # pragma: n
     return values[: r + 1].copy(), lengths[: r + 1].copy()
 
 
-def encode_voxels(blocks: U8, coord: ChunkCoord | tuple[int, int, int], *, padding: int) -> bytes:
-    """Encode block ids ``uint8[E, E, E]`` (``E = 32 + 2 * padding``) as a wire v1 voxel payload."""
+def encode_voxels(
+    blocks: U8, coord: ChunkCoord | tuple[int, int, int], *, padding: int, format: int = FORMAT_VERSION
+) -> bytes:
+    """Encode block ids ``uint8[E, E, E]`` (``E = 32 + 2 * padding``) as a voxel payload of wire
+    format ``format`` (2, the default, or 1: the same bytes but for the version field)."""
     if isinstance(padding, bool) or not isinstance(padding, int) or not 0 <= padding <= MAX_PADDING:
         raise OptionError("padding", f"must be an integer 0..{MAX_PADDING}, got {padding!r}")
+    version = check_format(format)
     edge = CHUNK_SIZE + 2 * padding
     if not isinstance(blocks, np.ndarray) or blocks.dtype != np.uint8 or blocks.shape != (edge,) * 3:
         got = f"{blocks.dtype} {blocks.shape}" if isinstance(blocks, np.ndarray) else type(blocks).__name__
@@ -666,13 +746,25 @@ def encode_voxels(blocks: U8, coord: ChunkCoord | tuple[int, int, int], *, paddi
     off_l = off_v + _pad4(r)
     buf = bytearray(off_l + _pad4(2 * r))
     _VOX_HEAD.pack_into(
-        buf, 0, VOXEL_MAGIC, FORMAT_VERSION, VOXEL_HEADER_SIZE, GENERATOR_VERSION, *cc,
+        buf, 0, VOXEL_MAGIC, version, VOXEL_HEADER_SIZE, GENERATOR_VERSION, *cc,
         padding, 0, p, r,
     )  # fmt: skip
     buf[VOXEL_HEADER_SIZE : VOXEL_HEADER_SIZE + p] = palette.tobytes()
     buf[off_v : off_v + r] = values.tobytes()
     buf[off_l : off_l + 2 * r] = lengths.astype("<u2").tobytes()
     return bytes(buf)
+
+
+def voxels_in_format(payload: bytes, format: int) -> bytes:
+    """A voxel payload (as :func:`encode_voxels` made it) in wire format ``format``: voxel payloads
+    of every version are the same but for their ``format_version``, so only that field is rewritten
+    (no decoding, no encoding). Returns ``payload`` itself if it is in that version already."""
+    version = check_format(format)
+    if not isinstance(payload, bytes) or len(payload) < VOXEL_HEADER_SIZE or payload[:4] != VOXEL_MAGIC:
+        raise OptionError("payload", "must be an encoded voxel payload")
+    if struct.unpack_from("<H", payload, 4)[0] == version:
+        return payload
+    return b"".join((payload[:4], struct.pack("<H", version), payload[6:]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -692,8 +784,8 @@ def decode_voxels(data: bytes | bytearray | memoryview) -> DecodedVoxels:
     magic, version, hsize, gen, cx, cy, cz, padding, reserved, p, r = _VOX_HEAD.unpack_from(mv)
     if magic != VOXEL_MAGIC:
         raise DecodeError("magic", f"expected {VOXEL_MAGIC!r}, got {bytes(magic)!r}")
-    if version != FORMAT_VERSION:
-        raise DecodeError("format_version", f"expected {FORMAT_VERSION}, got {version}")
+    if version not in FORMATS:
+        raise DecodeError("format_version", f"expected 1 or 2, got {version}")
     if hsize != VOXEL_HEADER_SIZE:
         raise DecodeError("header_size", f"expected {VOXEL_HEADER_SIZE}, got {hsize}")
     if padding > MAX_PADDING:

@@ -24,11 +24,13 @@ from .hashing import seed_u64
 from .noise import NoiseTables, make_tables
 from .options import (
     DEFAULT_AO,
+    DEFAULT_FORMAT,
     DEFAULT_LAYOUT,
     DEFAULT_MESHER,
     DEFAULT_PADDING,
     MeshOptions,
     check_ao,
+    check_format,
     check_layout,
     check_mesher,
     check_padding,
@@ -189,20 +191,25 @@ class World:
         layout: str = DEFAULT_LAYOUT,
         ao: int = DEFAULT_AO,
         mesher: str = DEFAULT_MESHER,
+        format: int = DEFAULT_FORMAT,
     ) -> bytes:
-        """The chunk's mesh encoded in wire format v1 (docs/wire-format.md), ready to send.
+        """The chunk's mesh encoded in wire format v2 (docs/wire-format.md), ready to send.
 
         ``layout``: ``"compact"`` (8 bytes per vertex, default) or ``"standard"`` (float32 position +
-        float16x4 UV, 20 bytes); ``ao``: 4 (0fps, default) or 3 (the seed devlog's 3 levels);
-        ``mesher``: ``"culled"`` (default) or ``"greedy"``. See :mod:`worldgen.options`.
+        float16x4 UV + float16x2 face and tile, 24 bytes); ``ao``: 4 (0fps, default) or 3 (the seed
+        devlog's 3 levels); ``mesher``: ``"culled"`` (default) or ``"greedy"``; ``format``: 2
+        (default) or 1 (wire format v1, for older clients). See :mod:`worldgen.options`.
         """
         # Options and coordinates are checked before the fill, so bad ones cost nothing.
-        options = MeshOptions(check_layout(layout), check_ao(ao), check_mesher(mesher))
+        options = MeshOptions(check_layout(layout), check_ao(ao), check_mesher(mesher), check_format(format))
         return mesh_payload(self, check_chunk_coord(cx, cy, cz), options)
 
-    def chunk_voxels_encoded(self, cx: int, cy: int, cz: int, padding: int = DEFAULT_PADDING) -> bytes:
-        """The chunk's block ids in the wire format's palette + run-length voxel encoding."""
-        return voxels_payload(self, check_chunk_coord(cx, cy, cz), padding)
+    def chunk_voxels_encoded(
+        self, cx: int, cy: int, cz: int, padding: int = DEFAULT_PADDING, *, format: int = DEFAULT_FORMAT
+    ) -> bytes:
+        """The chunk's block ids in the wire format's palette + run-length voxel encoding (``format``
+        2, the default, or 1)."""
+        return voxels_payload(self, check_chunk_coord(cx, cy, cz), padding, format=format)
 
     # -- columns --------------------------------------------------------------------------------
 

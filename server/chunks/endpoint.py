@@ -7,6 +7,7 @@ and ``.../voxels``, as a pure ASGI middleware in front of FastAPI.
           -> ETag -> If-None-Match (304)
           -> ChunkService: cached, or built (single-flight, pool; 503 + Retry-After, 500;
              a client that disconnects withdraws its build)
+          -> (voxels in an older wire format: the newest one's bytes, version field rewritten)
           -> content coding -> 200 (HEAD: the same headers, no body)
 
 It sits in front of FastAPI's routing and dependency solving, which cost a cached hit several
@@ -32,6 +33,7 @@ from server.core.service import ChunkService
 from server.errors import BuildFailed, ServiceUnavailable, worldgen_error_response
 from server.metrics import Metrics
 from worldgen.errors import WorldgenError
+from worldgen.wire import FORMAT_VERSION, voxels_in_format
 
 __all__ = ["ChunkEndpoint", "serve_chunk"]
 
@@ -106,22 +108,30 @@ async def _answer(service: ChunkService, metrics: Metrics, scope: Scope, receive
             await send({"type": "http.response.start", "status": 304, "headers": list(variant_headers(tag, encoding))})
             await send({"type": "http.response.body", "body": b""})
             return 304
-    body = service.cached(request.kind, etag)
+    # The service builds voxels in the newest format only: an older one is made from its bytes.
+    built_etag = etag
+    if request.kind == "voxels" and request.format != FORMAT_VERSION:
+        built_etag = service.voxels_etag(request.seed, request.coord, request.padding)
+    body = service.cached(request.kind, built_etag)
     if body is None:
         # Under overload most requests end here: refused at once, with no task made for them.
-        refusal = service.refusal(etag)
+        refusal = service.refusal(built_etag)
         if refusal is not None:
             return await _send(failure_response(refusal, metrics), scope, receive, send)
         if request.kind == "mesh":
             build = service.mesh(request.seed, request.coord, request.options, etag=etag, encoding=wanted)
         else:
-            build = service.voxels(request.seed, request.coord, request.padding, etag=etag, encoding=wanted)
+            coding = wanted if built_etag == etag else "identity"  # the rewritten bytes are coded, not these
+            build = service.voxels(request.seed, request.coord, request.padding, etag=built_etag, encoding=coding)
         try:
             body = await _unless_client_leaves(build, receive)
         except (ServiceUnavailable, WorldgenError, BuildFailed) as exc:
             return await _send(failure_response(exc, metrics), scope, receive, send)
         if body is None:
             return 499  # the client left (nginx's code for it): its build was withdrawn, nothing sent
+    if built_etag != etag:  # cached under its own ETag, so its codings are made once too
+        newest = body.data
+        body = service.derived(etag, lambda: voxels_in_format(newest, request.format))
     # made by a cold build in the worker; identity if the coding would not shrink it
     encoding, data = await service.variant(body, wanted)
     headers = list(variant_headers(variant_etag(etag, encoding), encoding))
@@ -176,4 +186,4 @@ _NOT_FOUND = JSONResponse({"detail": "Not Found", "field": None}, status_code=40
 def _etag(service: ChunkService, request: ChunkRequest) -> str:
     if request.kind == "mesh":
         return service.mesh_etag(request.seed, request.coord, request.options)
-    return service.voxels_etag(request.seed, request.coord, request.padding)
+    return service.voxels_etag(request.seed, request.coord, request.padding, request.format)

@@ -18,7 +18,7 @@ from urllib.parse import unquote_to_bytes
 
 from worldgen.coords import ChunkCoord, check_chunk_coord
 from worldgen.errors import CoordinateError, OptionError, SeedError
-from worldgen.options import DEFAULT_PADDING, MeshOptions, parse_padding
+from worldgen.options import DEFAULT_PADDING, MeshOptions, WireFormat, parse_format, parse_padding
 from worldgen.seeds import MAX_SEED_TEXT, seed_to_int
 
 __all__ = [
@@ -45,19 +45,21 @@ VOXELS_ROUTE = CHUNK_PREFIX + "/voxels"
 _PATH = re.compile(rb"/v1/worlds/([^/]+)/chunks/([^/]+)/([^/]+)/([^/]+)/(mesh|voxels)")
 _INTEGER = re.compile(rb"0|-?[1-9][0-9]{0,39}")  # longer: not an integer of any range
 _AXES = ("cx", "cy", "cz")
-_MESH_PARAMS = ("layout", "ao", "mesher")
-_VOXEL_PARAMS = ("padding",)
+_MESH_PARAMS = ("layout", "ao", "mesher", "format")
+_VOXEL_PARAMS = ("padding", "format")
 
 
 @dataclass(frozen=True, slots=True)
 class ChunkRequest:
-    """What a chunk GET asks for; ``options`` matter for meshes, ``padding`` for voxels."""
+    """What a chunk GET asks for; ``options`` matter for meshes, ``padding`` for voxels, ``format``
+    (the wire format version) for both (a mesh's is ``options.format``)."""
 
     kind: Kind
     seed: int
     coord: ChunkCoord
     options: MeshOptions
     padding: int
+    format: WireFormat
 
     @property
     def route(self) -> str:
@@ -79,8 +81,8 @@ def parse_chunk_request(match: re.Match[bytes], query: bytes) -> ChunkRequest:
     seed = parse_seed_segment(seed_text)
     coord = check_chunk_coord(*(parse_plain_integer(axis, value) for axis, value in zip(_AXES, (x, y, z), strict=True)))
     kind: Kind = "mesh" if kind_bytes == b"mesh" else "voxels"
-    options, padding = _query(query, kind)
-    return ChunkRequest(kind, seed, coord, options, padding)
+    options, padding, fmt = _query(query, kind)
+    return ChunkRequest(kind, seed, coord, options, padding, fmt)
 
 
 @functools.lru_cache(maxsize=4096)
@@ -104,8 +106,8 @@ def parse_plain_integer(axis: str, raw: bytes) -> int:
 
 
 @functools.lru_cache(maxsize=256)
-def _query(raw: bytes, kind: Kind) -> tuple[MeshOptions, int]:
-    """The mesh options and padding of a query string (memoised: the valid ones are few)."""
+def _query(raw: bytes, kind: Kind) -> tuple[MeshOptions, int, WireFormat]:
+    """The mesh options, padding and format of a query string (memoised: the valid ones are few)."""
     names = _MESH_PARAMS if kind == "mesh" else _VOXEL_PARAMS
     given: dict[str, str] = {}
     # Raw, not percent-decoded: "padding=%31" or "pad%64ing=1" would be other spellings of one URL.
@@ -117,8 +119,9 @@ def _query(raw: bytes, kind: Kind) -> tuple[MeshOptions, int]:
             raise OptionError(key, "given more than once")
         given[key] = value
     if kind == "voxels":
-        return _DEFAULT_OPTIONS, parse_padding(given.get("padding"))
-    return MeshOptions.parse(given.get("layout"), given.get("ao"), given.get("mesher")), DEFAULT_PADDING
+        return _DEFAULT_OPTIONS, parse_padding(given.get("padding")), parse_format(given.get("format"))
+    options = MeshOptions.parse(given.get("layout"), given.get("ao"), given.get("mesher"), given.get("format"))
+    return options, DEFAULT_PADDING, options.format
 
 
 _DEFAULT_OPTIONS = MeshOptions()

@@ -36,6 +36,7 @@ import asyncio
 import collections
 import hashlib
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from server.codings import Encoding, Plan, Variants, compress_plan
@@ -96,10 +97,12 @@ class ChunkService:
 
     def mesh_etag(self, seed: int, coord: ChunkCoord, opts: MeshOptions) -> str:
         """The ETag :meth:`mesh` would return, without building anything (for If-None-Match)."""
-        return self._etag("mesh", seed, tuple(coord), opts.layout, opts.ao, opts.mesher)
+        return self._etag("mesh", seed, tuple(coord), opts.layout, opts.ao, opts.mesher, opts.format)
 
-    def voxels_etag(self, seed: int, coord: ChunkCoord, padding: int) -> str:
-        return self._etag("voxels", seed, tuple(coord), padding)
+    def voxels_etag(self, seed: int, coord: ChunkCoord, padding: int, format: int | None = None) -> str:
+        """The ETag of a voxel payload in wire format ``format`` (None: the newest, which :meth:`voxels`
+        builds)."""
+        return self._etag("voxels", seed, tuple(coord), padding, self._versions[1] if format is None else format)
 
     def column_etag(self, seed: int, x: int, z: int) -> str:
         return self._etag("column", seed, x, z)
@@ -215,6 +218,15 @@ class ChunkService:
         self._cache.put(body)
         if self._shared is not None:
             self._shared.put(etag, data, None)  # a PNG: never content-coded
+        return body
+
+    def derived(self, etag: str, make: Callable[[], bytes]) -> Body:
+        """The body of ``etag`` made in this process from another body's bytes (voxels in an older
+        wire format): from the cache, else ``make()`` and kept there (with its codings, later)."""
+        body = self._cache.get(etag)
+        if body is None:
+            body = Body(make(), etag)
+            self._cache.put(body)
         return body
 
     def refusal(self, etag: str) -> Overloaded | None:

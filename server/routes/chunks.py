@@ -16,7 +16,16 @@ from server.chunks.request import CHUNK_PREFIX, MESH_MEDIA_TYPE, VOXELS_MEDIA_TY
 from server.errors import ErrorBody
 from server.routes.deps import SEED_DESCRIPTION
 from worldgen.coords import CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE
-from worldgen.options import AO_LEVELS, DEFAULT_PADDING, LAYOUTS, MESHERS, PADDINGS, MeshOptions
+from worldgen.options import (
+    AO_LEVELS,
+    DEFAULT_FORMAT,
+    DEFAULT_PADDING,
+    FORMATS,
+    LAYOUTS,
+    MESHERS,
+    PADDINGS,
+    MeshOptions,
+)
 from worldgen.seeds import MAX_SEED_TEXT
 
 __all__ = ["router"]
@@ -88,13 +97,16 @@ class _Served(Response):
         await serve_chunk(app.state.chunks, app.state.metrics, scope, receive, send)
 
 
+_FORMAT_QUERY = _query("format", FORMATS, DEFAULT_FORMAT, "Wire format version (1: for clients of wire format v1)")
 _MESH_QUERY = [
     _query("layout", LAYOUTS, _DEFAULTS.layout, "Vertex layout"),
     _query("ao", AO_LEVELS, _DEFAULTS.ao, "Ambient occlusion levels: 4 (classic) or 3"),
     _query("mesher", MESHERS, _DEFAULTS.mesher, "Face culling or greedy merging"),
+    _FORMAT_QUERY,
 ]
 _VOXEL_QUERY = [
     _query("padding", PADDINGS, DEFAULT_PADDING, "0: the chunk, 1: with the 1-voxel apron"),
+    _FORMAT_QUERY,
 ]
 
 
@@ -102,7 +114,7 @@ _VOXEL_QUERY = [
     "/mesh",
     methods=["GET"],
     response_class=Response,
-    summary="The encoded mesh of one chunk (wire format v1)",
+    summary="The encoded mesh of one chunk (wire format v2, or v1 with format=1)",
     operation_id="get_chunk_mesh",
     responses=_responses(MESH_MEDIA_TYPE, "The mesh, byte-identical to World(seed).chunk_mesh(cx, cy, cz, ...)"),
     openapi_extra={"parameters": _path_parameters() + _MESH_QUERY},

@@ -32,7 +32,7 @@ from worldgen.coords import (
     check_column,
 )
 from worldgen.errors import OptionError
-from worldgen.options import AO_LEVELS, LAYOUTS, MESHERS, PADDINGS
+from worldgen.options import AO_LEVELS, FORMATS, LAYOUTS, MESHERS, PADDINGS
 from worldgen.preview import check_map_region
 from worldgen.seeds import MAX_SEED_TEXT
 from worldgen.version import GENERATOR_VERSION
@@ -186,7 +186,8 @@ async def get_info(request: Request, settings: SettingsDep) -> dict[str, Any]:
             "api": 1,
             "package": package,
             "generator": GENERATOR_VERSION,
-            "wire_format": FORMAT_VERSION,
+            "wire_format": FORMAT_VERSION,  # the newest, served by default
+            "wire_formats": list(FORMATS),  # every version served (the `format` option)
         },
         "chunk_size": CHUNK_SIZE,
         "padded_size": PADDED_SIZE,
@@ -203,6 +204,7 @@ async def get_info(request: Request, settings: SettingsDep) -> dict[str, Any]:
             "ao": list(AO_LEVELS),
             "mesher": list(MESHERS),
             "padding": list(PADDINGS),
+            "format": list(FORMATS),
         },
         "limits": {
             "max_radius": settings.max_radius,

@@ -36,7 +36,7 @@ from server.streaming.window import (
 )
 from worldgen.coords import CHUNK_X_RANGE, CHUNK_Y_RANGE, CHUNK_Z_RANGE, ChunkCoord, check_chunk_coord
 from worldgen.errors import CoordinateError, OptionError, WorldgenError
-from worldgen.options import Layout, Mesher, MeshOptions
+from worldgen.options import Layout, Mesher, MeshOptions, WireFormat
 
 __all__ = ["STREAM_MEDIA_TYPE", "StreamRequest", "router"]
 
@@ -65,6 +65,13 @@ class AoMode(IntEnum):
 
     CLASSIC = 4
     THREE = 3
+
+
+class FormatMode(IntEnum):
+    """``format`` as a query parameter (an IntEnum, as :class:`AoMode`): worldgen.options.FORMATS."""
+
+    V1 = 1
+    V2 = 2
 
 
 Triple = tuple[int, int, int]
@@ -97,6 +104,7 @@ class StreamRequest(BaseModel):
     layout: Layout = "compact"
     ao: Literal[3, 4] = 4
     mesher: Mesher = "culled"
+    format: WireFormat = Field(2, description="Wire format version of the payloads (1: for clients of v1)")
 
 
 def _too_many(client: str, limit: int) -> JSONResponse:
@@ -178,6 +186,9 @@ async def get_stream(
     layout: Annotated[Layout, Query(description="Vertex layout")] = "compact",
     ao: Annotated[AoMode, Query(description="Ambient occlusion levels (4 or 3)")] = AoMode.CLASSIC,
     mesher: Annotated[Mesher, Query(description="Face culling or greedy merging")] = "culled",
+    format: Annotated[
+        FormatMode, Query(description="Wire format version of the payloads (1: for clients of v1)")
+    ] = FormatMode.V2,
 ) -> Response:
     centre = check_chunk_coord(cx, cy, cz)
     vr = check_region(
@@ -189,7 +200,9 @@ async def get_stream(
     )
     direction = parse_direction(dir)
     coords = plan(Region(centre, radius, vr), direction)
-    opts = MeshOptions(layout=layout, ao=4 if ao == AoMode.CLASSIC else 3, mesher=mesher)
+    opts = MeshOptions(
+        layout=layout, ao=4 if ao == AoMode.CLASSIC else 3, mesher=mesher, format=1 if format == FormatMode.V1 else 2
+    )
     return _respond(request, chunks, seed, coords, opts, settings.stream_window)
 
 
@@ -254,6 +267,6 @@ async def post_stream(request: Request, chunks: Chunks, settings: SettingsDep, s
     direction = parse_direction(body.dir)
     if direction is not None and centre is None:
         raise OptionError("dir", "needs a centre")
-    opts = MeshOptions(layout=body.layout, ao=body.ao, mesher=body.mesher)
+    opts = MeshOptions(layout=body.layout, ao=body.ao, mesher=body.mesher, format=body.format)
     ordered = order_coords(coords, centre, direction)
     return _respond(request, chunks, seed, ordered, opts, settings.stream_window)

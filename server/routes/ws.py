@@ -42,7 +42,7 @@ from server.streaming.window import (
 )
 from worldgen.coords import ChunkCoord, check_chunk_coord
 from worldgen.errors import WorldgenError
-from worldgen.options import MeshOptions, check_ao, check_layout, check_mesher
+from worldgen.options import MeshOptions, check_ao, check_format, check_layout, check_mesher
 
 __all__ = ["Close", "ProtocolError", "router"]
 
@@ -76,7 +76,7 @@ class ProtocolError(Exception):
 
 
 _POSITION_KEYS = frozenset(
-    {"type", "cx", "cy", "cz", "radius", "vradius", "dir", "layout", "ao", "mesher", "window", "seq"}
+    {"type", "cx", "cy", "cz", "radius", "vradius", "dir", "layout", "ao", "mesher", "format", "window", "seq"}
 )
 _MAX_SEQ = 2**53 - 1  # exact in JavaScript numbers
 _RETRY_AFTER = 1  # seconds a client told to reconnect should wait (another replica takes over)
@@ -157,11 +157,12 @@ def parse_message(text: str, settings: Settings, opts: MeshOptions, window: int)
         direction = parse_direction(msg.get("dir"))
     except WorldgenError as exc:
         raise ProtocolError(Close.POLICY, exc.field, str(exc)) from None
-    try:  # JSON values: the texts of layout and mesher, the integer ao (check_*: not "3", not 3.0)
+    try:  # JSON values: the texts of layout and mesher, the integers ao and format (check_*: not "3", not 3.0)
         options = MeshOptions(
             check_layout(msg.get("layout", opts.layout)),
             check_ao(msg.get("ao", opts.ao)),
             check_mesher(msg.get("mesher", opts.mesher)),
+            check_format(msg.get("format", opts.format)),
         )
     except WorldgenError as exc:
         raise ProtocolError(Close.POLICY, exc.field, str(exc)[:120]) from None

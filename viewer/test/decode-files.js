@@ -23,6 +23,7 @@ function meshSummary(m) {
         vertex_count: p.vertexCount, index_size: p.indexSize, indices: Array.from(p.indices),
         positions: Array.from(a.positions), block: Array.from(a.block), ao_packed: Array.from(a.aoPacked),
         u: Array.from(a.u), v: Array.from(a.v),
+        face: a.face && Array.from(a.face), tile: a.tile && Array.from(a.tile),
       };
       if (m.layout === "compact") {
         out.fields = Object.fromEntries(Object.entries(wire.unpackCompact(p)).map(([k, v]) => [k, Array.from(v)]));

@@ -244,7 +244,7 @@ class AsyncClient:
         ao: Ao | None = None,
         mesher: Mesher | None = None,
     ) -> bytes:
-        """The encoded mesh of a chunk (wire format v1), byte-identical to ``World(seed).chunk_mesh``."""
+        """The encoded mesh of a chunk (wire format v2), byte-identical to ``World(seed).chunk_mesh``."""
         spec = self.config.mesh_request(coord_of(cx, cy, cz), self.config.opts(layout, ao, mesher))
         return await self._get_bytes(spec)
 
@@ -264,7 +264,7 @@ class AsyncClient:
         return check_mesh(await self._get_bytes(self.config.mesh_request(coord, opts)), coord, opts)
 
     async def get_voxels_bytes(self, cx: int, cy: int, cz: int, padding: int = 1) -> bytes:
-        """The encoded block ids of a chunk (wire format v1 voxel payload)."""
+        """The encoded block ids of a chunk (wire format v2 voxel payload)."""
         return await self._get_bytes(self.config.voxels_request(coord_of(cx, cy, cz), padding))
 
     async def get_voxels(self, cx: int, cy: int, cz: int, padding: int = 1) -> npt.NDArray[np.uint8]:

@@ -11,7 +11,7 @@
     │   ├── TooManyStreams  429: too many concurrent streams from this address (.retry_after)
     │   ├── Overloaded      503: the build queue is full or a build timed out (.retry_after)
     │   └── ServerError     any other 5xx
-    ├── ProtocolError       the server sent bytes that are not valid wire format v1 or not what was asked
+    ├── ProtocolError       the server sent bytes that are not valid wire format (v2, v1) or not what was asked
     │   └── StreamIncomplete  an HTTP stream ended before its X-Chunk-Count frames
     └── SessionError        the WebSocket was refused or closed by the server (.code, .field, .detail)
 """
@@ -92,7 +92,7 @@ class ServerError(HTTPStatusError):
 
 
 class ProtocolError(ClientError):
-    """The server sent data that is not valid wire format v1, or not what was asked for.
+    """The server sent data that is not valid wire format (v2 or v1), or not what was asked for.
 
     ``field`` names the wrong part (the wire decoder's field name, e.g. ``"frame.magic"``)."""
 

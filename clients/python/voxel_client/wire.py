@@ -1,5 +1,5 @@
-"""The client's decoder of wire format v1 (docs/wire-format.md): mesh payloads (``VXWM``, both vertex
-layouts, uint16 and uint32 indices), voxel payloads (``VXWV``) and stream frames (``VXWF``).
+"""The client's decoder of wire formats v2 and v1 (docs/wire-format.md): mesh payloads (``VXWM``, both
+vertex layouts, uint16 and uint32 indices), voxel payloads (``VXWV``) and stream frames (``VXWF``).
 
 numpy only. It checks what the library's decoder (``worldgen.wire``) checks, in the same order, and
 raises :class:`DecodeError` naming the same field, so the client refuses exactly the payloads the
@@ -15,6 +15,8 @@ real length, and decoding allocates at most a few times the input (plus the voxe
     mesh = decode_mesh(client.get_mesh_bytes(0, -1, 0))
     mesh.opaque.vertices      # structured array (COMPACT_VERTEX or STANDARD_VERTEX), a view of the bytes
     mesh.opaque.indices       # uint16 or uint32 triangle list
+    mesh.opaque.face()        # face id of each vertex (both layouts; None for a v1 standard payload)
+    mesh.opaque.tile()        # texture tile of each vertex (v2 standard payloads; None otherwise)
 """
 
 from __future__ import annotations
@@ -33,14 +35,17 @@ from ._types import CHUNK_SIZE, ChunkCoord
 __all__ = [
     "AO_LEVELS",
     "COMPACT_VERTEX",
+    "FORMATS",
     "FORMAT_VERSION",
     "FRAME_HEADER_SIZE",
     "LAYOUTS",
     "MAX_PADDING",
     "MESHERS",
     "MESH_HEADER_SIZE",
+    "NO_TILE",
     "PASSES",
     "STANDARD_VERTEX",
+    "STANDARD_VERTEX_V1",
     "VOXEL_HEADER_SIZE",
     "DecodeError",
     "DecodedMesh",
@@ -55,7 +60,12 @@ __all__ = [
     "unpack_compact",
 ]
 
-FORMAT_VERSION: Final = 1
+FORMAT_VERSION: Final = 2
+"""The newest wire format version (the server's default)."""
+FORMATS: Final = (1, 2)
+"""The wire format versions this decoder reads."""
+NO_TILE: Final = 0xFFFF
+""":meth:`DecodedSubMesh.tile` of a face whose block has no texture tile (never one of the registry's)."""
 LAYOUTS: Final = ("compact", "standard")
 """Vertex layouts, by their header value (0, 1)."""
 AO_LEVELS: Final = (4, 3)
@@ -72,8 +82,13 @@ VOXEL_MAGIC: Final = b"VXWV"
 FRAME_MAGIC: Final = b"VXWF"
 
 COMPACT_VERTEX: Final = np.dtype([("w0", "<u4"), ("w1", "<u4")])
-STANDARD_VERTEX: Final = np.dtype([("position", "<f4", (3,)), ("uv", "<f2", (4,))])
-_STRIDES: Final = (COMPACT_VERTEX.itemsize, STANDARD_VERTEX.itemsize)  # 8, 20
+STANDARD_VERTEX: Final = np.dtype([("position", "<f4", (3,)), ("uv", "<f2", (4,)), ("face", "<f2"), ("tile", "<f2")])
+"""The standard vertex of wire format v2 (24 bytes)."""
+STANDARD_VERTEX_V1: Final = np.dtype([("position", "<f4", (3,)), ("uv", "<f2", (4,))])
+"""The standard vertex of wire format v1 (20 bytes): v2's without face and tile."""
+_VERTEX: Final = {1: (COMPACT_VERTEX, STANDARD_VERTEX_V1), 2: (COMPACT_VERTEX, STANDARD_VERTEX)}  # [format][layout]
+_STRIDES: Final = {v: tuple(d.itemsize for d in dtypes) for v, dtypes in _VERTEX.items()}  # (8, 20), (8, 24)
+_MAX_TILE: Final = 2047
 
 _MESH_HEAD = struct.Struct("<4sHHIiiiBBBBI")
 _SUB = struct.Struct("<IIIIB3s")
@@ -135,7 +150,8 @@ def unpack_compact(vertices: npt.NDArray[np.void]) -> dict[str, npt.NDArray[np.u
 
 @dataclass(frozen=True, slots=True)
 class DecodedSubMesh:
-    """One decoded pass: ``vertices`` (:data:`COMPACT_VERTEX` or :data:`STANDARD_VERTEX`) and indices."""
+    """One decoded pass: ``vertices`` (:data:`COMPACT_VERTEX`, :data:`STANDARD_VERTEX` or, from a v1
+    payload, :data:`STANDARD_VERTEX_V1`) and indices."""
 
     vertices: npt.NDArray[np.void]
     indices: npt.NDArray[np.uint16] | npt.NDArray[np.uint32]
@@ -146,22 +162,41 @@ class DecodedSubMesh:
 
     def positions(self) -> npt.NDArray[np.float32]:
         """``float32[n_vertices, 3]`` local positions, whatever the layout."""
-        if self.vertices.dtype == STANDARD_VERTEX:
+        if self.vertices.dtype != COMPACT_VERTEX:
             return np.asarray(self.vertices["position"], np.float32)
         f = unpack_compact(self.vertices)
         return np.stack([f["x"], f["y"], f["z"]], axis=1).astype(np.float32)
 
     def ao_packed(self) -> npt.NDArray[np.uint8]:
         """``uint8[n_vertices]`` packed AO byte of each vertex, whatever the layout."""
-        if self.vertices.dtype == STANDARD_VERTEX:
+        if self.vertices.dtype != COMPACT_VERTEX:
             return self.vertices["uv"][:, 3].astype(np.uint8)
         return unpack_compact(self.vertices)["ao_packed"]
 
     def block(self) -> npt.NDArray[np.uint8]:
         """``uint8[n_vertices]`` block id of each vertex, whatever the layout."""
-        if self.vertices.dtype == STANDARD_VERTEX:
+        if self.vertices.dtype != COMPACT_VERTEX:
             return self.vertices["uv"][:, 2].astype(np.uint8)
         return unpack_compact(self.vertices)["block"]
+
+    def face(self) -> npt.NDArray[np.uint8] | None:
+        """``uint8[n_vertices]`` face id of each vertex; None for a v1 standard payload, which does
+        not carry it."""
+        if self.vertices.dtype == COMPACT_VERTEX:
+            return unpack_compact(self.vertices)["face"]
+        if self.vertices.dtype == STANDARD_VERTEX:
+            return self.vertices["face"].astype(np.uint8)
+        return None
+
+    def tile(self) -> npt.NDArray[np.uint16] | None:
+        """``uint16[n_vertices]`` texture tile of each vertex (:data:`NO_TILE` where the payload says
+        -1), from a v2 standard payload; None otherwise. A compact vertex's tile is that of its
+        block's face: ``tiles`` of the block in ``GET /v1/blocks``, slot ``face_slots[face]`` of
+        ``GET /v1/textures``."""
+        if self.vertices.dtype != STANDARD_VERTEX:
+            return None
+        t = self.vertices["tile"].astype(np.int32)
+        return np.where(t < 0, NO_TILE, t).astype(np.uint16)
 
 
 @dataclass(frozen=True, slots=True)
@@ -199,6 +234,16 @@ def _check_vertices(name: str, layout: int, verts: npt.NDArray[np.void]) -> None
             raise DecodeError(f"{name}.vertices", f"a position is not a number in 0..{CHUNK_SIZE}")
         if not np.isfinite(verts["uv"]).all():
             raise DecodeError(f"{name}.vertices", "a uv component is not finite")
+        if verts.dtype == STANDARD_VERTEX:
+            if not _integers_in(verts["face"], 0, 5):
+                raise DecodeError(f"{name}.vertices", "face is not an integer 0..5")
+            if not _integers_in(verts["tile"], -1, _MAX_TILE):
+                raise DecodeError(f"{name}.vertices", f"tile is not an integer -1..{_MAX_TILE}")
+
+
+def _integers_in(halves: npt.NDArray[np.float16], lo: int, hi: int) -> bool:
+    """Whether every (finite) half is an integer in lo..hi."""
+    return bool(((halves == np.round(halves)) & (halves >= lo) & (halves <= hi)).all())
 
 
 def decode_mesh(data: bytes | bytearray | memoryview) -> DecodedMesh:
@@ -208,8 +253,8 @@ def decode_mesh(data: bytes | bytearray | memoryview) -> DecodedMesh:
     magic, version, hsize, gen, cx, cy, cz, lay, ao, mesher, stride, total = _MESH_HEAD.unpack_from(mv)
     if magic != MESH_MAGIC:
         raise DecodeError("magic", f"expected {MESH_MAGIC!r}, got {bytes(magic)!r}")
-    if version != FORMAT_VERSION:
-        raise DecodeError("format_version", f"expected {FORMAT_VERSION}, got {version}")
+    if version not in FORMATS:
+        raise DecodeError("format_version", f"expected 1 or 2, got {version}")
     if hsize != MESH_HEADER_SIZE:
         raise DecodeError("header_size", f"expected {MESH_HEADER_SIZE}, got {hsize}")
     if lay >= len(LAYOUTS):
@@ -218,11 +263,12 @@ def decode_mesh(data: bytes | bytearray | memoryview) -> DecodedMesh:
         raise DecodeError("ao", f"expected 4 or 3, got {ao}")
     if mesher >= len(MESHERS):
         raise DecodeError("mesher", f"expected 0 (culled) or 1 (greedy), got {mesher}")
-    if stride != _STRIDES[lay]:
-        raise DecodeError("vertex_stride", f"expected {_STRIDES[lay]} for {LAYOUTS[lay]}, got {stride}")
+    if stride != _STRIDES[version][lay]:
+        want = _STRIDES[version][lay]
+        raise DecodeError("vertex_stride", f"expected {want} for {LAYOUTS[lay]} in version {version}, got {stride}")
     if total != len(mv):
         raise DecodeError("total_size", f"header says {total} bytes, payload has {len(mv)}")
-    dtype = COMPACT_VERTEX if lay == 0 else STANDARD_VERTEX
+    dtype = _VERTEX[version][lay]
     cursor = MESH_HEADER_SIZE
     subs = []
     for p, name in enumerate(PASSES):
@@ -276,8 +322,8 @@ def decode_voxels(data: bytes | bytearray | memoryview) -> DecodedVoxels:
     magic, version, hsize, gen, cx, cy, cz, padding, reserved, p, r = _VOX_HEAD.unpack_from(mv)
     if magic != VOXEL_MAGIC:
         raise DecodeError("magic", f"expected {VOXEL_MAGIC!r}, got {bytes(magic)!r}")
-    if version != FORMAT_VERSION:
-        raise DecodeError("format_version", f"expected {FORMAT_VERSION}, got {version}")
+    if version not in FORMATS:
+        raise DecodeError("format_version", f"expected 1 or 2, got {version}")
     if hsize != VOXEL_HEADER_SIZE:
         raise DecodeError("header_size", f"expected {VOXEL_HEADER_SIZE}, got {hsize}")
     if padding > MAX_PADDING:

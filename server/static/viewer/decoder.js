@@ -1,5 +1,5 @@
-// Web Worker (module): decodes wire format v1 frames off the main thread and hands back GPU-ready
-// typed arrays (transferred, not copied).
+// Web Worker (module): decodes wire format v2 (or v1) frames off the main thread and hands back
+// GPU-ready typed arrays (transferred, not copied).
 //
 // in:  {id, buffer: ArrayBuffer}  -- one WebSocket binary message = one VXWF frame
 //      {id, buffer, bare: true}   -- a bare VXWM payload (an HTTP GET .../mesh body)
@@ -10,7 +10,8 @@
 //          integer uvec2 attribute; the vertex shader unpacks it.
 // standard: `positions` Float32Array(3n) and `halves` Uint16Array(4n) = (u, v, block, packed AO) as
 //          float16 bits, uploaded as a HALF_FLOAT vec4 (three.js Float16BufferAttribute), so the shader
-//          reads UV.w as a half and casts it back to int, as in the seed devlog.
+//          reads UV.w as a half and casts it back to int, as in the seed devlog. The v2 vertex's face
+//          and tile are not sent: the viewer colours by block and takes normals from derivatives.
 import { decodeFrame, decodeMesh, splitStandard, DecodeError } from "./wire.js";
 
 function prepare(mesh) {

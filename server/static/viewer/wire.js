@@ -1,11 +1,12 @@
-// Wire format v1 decoder (docs/wire-format.md; reference: worldgen/wire.py).
+// Wire format v2 and v1 decoder (docs/wire-format.md; reference: worldgen/wire.py).
 //
 // Pure functions on ArrayBuffers, no DOM and no three.js: the Web Worker (decoder.js) uses it in the
 // browser and viewer/test/ runs it under node against the golden files. Like the Python reader it
 // validates everything (magic, versions, enums, reserved fields, offsets, counts, index values) and
 // throws a DecodeError naming the wrong field; it never reads out of bounds.
 
-export const FORMAT_VERSION = 1;
+export const FORMAT_VERSION = 2; // the newest; FORMATS are all read
+export const FORMATS = [1, 2];
 export const MESH_HEADER_SIZE = 92;
 export const VOXEL_HEADER_SIZE = 32;
 export const FRAME_HEADER_SIZE = 24;
@@ -14,7 +15,9 @@ export const LAYOUTS = ["compact", "standard"];
 export const MESHERS = ["culled", "greedy"];
 export const PASSES = ["opaque", "cutout", "translucent"];
 export const FRAME_KINDS = { 1: "mesh", 2: "voxels" };
-const STRIDES = [8, 20];
+const STRIDES = { 1: [8, 20], 2: [8, 24] }; // [format_version][layout]
+const MAX_TILE = 2047;
+export const NO_TILE = 0xffff; // the tile of a face whose block has none (-1 in a standard vertex)
 const MAGIC = { mesh: 0x4d575856, voxels: 0x56575856, frame: 0x46575856 }; // "VXWM" "VXWV" "VXWF" LE
 
 export class DecodeError extends Error {
@@ -61,7 +64,7 @@ export function halfToFloat(h) {
 /**
  * Decode and validate a mesh payload ("VXWM").
  * Returns {formatVersion, generatorVersion, coord: [cx, cy, cz], layout, ao, mesher, vertexStride,
- * passes: [{name, vertexCount, indexCount, indexSize, vertices: Uint8Array, indices: Uint16Array|Uint32Array}]}.
+ * passes: [{name, vertexCount, indexCount, indexSize, vertexStride, vertices: Uint8Array, indices: Uint16Array|Uint32Array}]}.
  * The views share the payload's buffer (a copy is made first if it is not 4-aligned).
  */
 export function decodeMesh(data, byteOffset = 0, byteLength = undefined) {
@@ -71,7 +74,7 @@ export function decodeMesh(data, byteOffset = 0, byteLength = undefined) {
   const dv = new DataView(u8.buffer, u8.byteOffset, len);
   if (dv.getUint32(0, true) !== MAGIC.mesh) throw new DecodeError("magic", "expected b'VXWM'");
   const version = dv.getUint16(4, true);
-  if (version !== FORMAT_VERSION) throw new DecodeError("format_version", `expected ${FORMAT_VERSION}, got ${version}`);
+  if (!FORMATS.includes(version)) throw new DecodeError("format_version", `expected 1 or 2, got ${version}`);
   const hsize = dv.getUint16(6, true);
   if (hsize !== MESH_HEADER_SIZE) throw new DecodeError("header_size", `expected ${MESH_HEADER_SIZE}, got ${hsize}`);
   const generatorVersion = dv.getUint32(8, true);
@@ -81,7 +84,8 @@ export function decodeMesh(data, byteOffset = 0, byteLength = undefined) {
   if (lay > 1) throw new DecodeError("layout", `expected 0 (compact) or 1 (standard), got ${lay}`);
   if (ao !== 4 && ao !== 3) throw new DecodeError("ao", `expected 4 or 3, got ${ao}`);
   if (mesher > 1) throw new DecodeError("mesher", `expected 0 (culled) or 1 (greedy), got ${mesher}`);
-  if (stride !== STRIDES[lay]) throw new DecodeError("vertex_stride", `expected ${STRIDES[lay]} for ${LAYOUTS[lay]}, got ${stride}`);
+  const want = STRIDES[version][lay];
+  if (stride !== want) throw new DecodeError("vertex_stride", `expected ${want} for ${LAYOUTS[lay]} in version ${version}, got ${stride}`);
   if (total !== len) throw new DecodeError("total_size", `header says ${total} bytes, payload has ${len}`);
   let cursor = MESH_HEADER_SIZE;
   const passes = [];
@@ -104,13 +108,19 @@ export function decodeMesh(data, byteOffset = 0, byteLength = undefined) {
     let maxIndex = -1;
     for (let i = 0; i < ic; i++) if (indices[i] > maxIndex) maxIndex = indices[i];
     if (ic && maxIndex >= vc) throw new DecodeError(`${name}.indices`, `index ${maxIndex} >= vertex_count ${vc}`);
-    checkVertices(name, lay, vertices, vc);
-    passes.push({ name, vertexCount: vc, indexCount: ic, indexSize: isz, vertices, indices });
+    checkVertices(name, lay, stride, vertices, vc);
+    passes.push({ name, vertexCount: vc, indexCount: ic, indexSize: isz, vertexStride: stride, vertices, indices });
   }
   return { formatVersion: version, generatorVersion, coord, layout: LAYOUTS[lay], ao, mesher: MESHERS[mesher], vertexStride: stride, passes };
 }
 
-function checkVertices(name, lay, vertices, vc) {
+// Whether a float16 (bits) is an integer in lo..hi (never for NaN or an infinity).
+function halfIntegerIn(h, lo, hi) {
+  const x = halfToFloat(h);
+  return Number.isInteger(x) && x >= lo && x <= hi;
+}
+
+function checkVertices(name, lay, stride, vertices, vc) {
   if (lay === 0) {
     const w = new Uint32Array(vertices.buffer, vertices.byteOffset, vc * 2);
     for (let i = 0; i < vc; i++) {
@@ -122,15 +132,20 @@ function checkVertices(name, lay, vertices, vc) {
       if (((w0 >>> 18) & 7) > 5) throw new DecodeError(`${name}.vertices`, "face is greater than 5");
     }
   } else {
-    const f = new Float32Array(vertices.buffer, vertices.byteOffset, vc * 5);
-    const h = new Uint16Array(vertices.buffer, vertices.byteOffset, vc * 10);
+    const words = stride / 4, halves = stride / 2; // 5, 10 (v1) or 6, 12 (v2: halves 10, 11 = face, tile)
+    const f = new Float32Array(vertices.buffer, vertices.byteOffset, vc * words);
+    const h = new Uint16Array(vertices.buffer, vertices.byteOffset, vc * halves);
     for (let i = 0; i < vc; i++) {
       for (let k = 0; k < 3; k++) {
-        const x = f[5 * i + k];
+        const x = f[words * i + k];
         if (!(x >= 0 && x <= CHUNK_SIZE)) throw new DecodeError(`${name}.vertices`, `a position is not a number in 0..${CHUNK_SIZE}`);
       }
       for (let k = 6; k < 10; k++) {
-        if ((h[10 * i + k] & 0x7c00) === 0x7c00) throw new DecodeError(`${name}.vertices`, "a uv component is not finite");
+        if ((h[halves * i + k] & 0x7c00) === 0x7c00) throw new DecodeError(`${name}.vertices`, "a uv component is not finite");
+      }
+      if (halves === 12) {
+        if (!halfIntegerIn(h[12 * i + 10], 0, 5)) throw new DecodeError(`${name}.vertices`, "face is not an integer 0..5");
+        if (!halfIntegerIn(h[12 * i + 11], -1, MAX_TILE)) throw new DecodeError(`${name}.vertices`, `tile is not an integer -1..${MAX_TILE}`);
       }
     }
   }
@@ -151,36 +166,58 @@ export function unpackCompact(pass) {
   return out;
 }
 
-/** Standard vertices de-interleaved: positions Float32Array(3n), halves Uint16Array(4n) (u, v, block, packed AO as float16 bits). */
+/**
+ * Standard vertices de-interleaved: positions Float32Array(3n), halves Uint16Array(4n) (u, v, block,
+ * packed AO as float16 bits) and, in format v2, faceTile Uint16Array(2n) (face, tile as float16 bits;
+ * null in v1, whose vertices do not carry them).
+ */
 export function splitStandard(pass) {
-  const n = pass.vertexCount;
-  const f = new Float32Array(pass.vertices.buffer, pass.vertices.byteOffset, n * 5);
-  const h = new Uint16Array(pass.vertices.buffer, pass.vertices.byteOffset, n * 10);
+  const n = pass.vertexCount, words = pass.vertexStride / 4, hw = pass.vertexStride / 2;
+  const f = new Float32Array(pass.vertices.buffer, pass.vertices.byteOffset, n * words);
+  const h = new Uint16Array(pass.vertices.buffer, pass.vertices.byteOffset, n * hw);
   const positions = new Float32Array(n * 3), halves = new Uint16Array(n * 4);
+  const faceTile = hw === 12 ? new Uint16Array(n * 2) : null;
   for (let i = 0; i < n; i++) {
-    positions[3 * i] = f[5 * i]; positions[3 * i + 1] = f[5 * i + 1]; positions[3 * i + 2] = f[5 * i + 2];
-    halves[4 * i] = h[10 * i + 6]; halves[4 * i + 1] = h[10 * i + 7]; halves[4 * i + 2] = h[10 * i + 8]; halves[4 * i + 3] = h[10 * i + 9];
+    const a = words * i, b = hw * i;
+    positions[3 * i] = f[a]; positions[3 * i + 1] = f[a + 1]; positions[3 * i + 2] = f[a + 2];
+    halves[4 * i] = h[b + 6]; halves[4 * i + 1] = h[b + 7]; halves[4 * i + 2] = h[b + 8]; halves[4 * i + 3] = h[b + 9];
+    if (faceTile) { faceTile[2 * i] = h[b + 10]; faceTile[2 * i + 1] = h[b + 11]; }
   }
-  return { positions, halves };
+  return { positions, halves, faceTile };
 }
 
-/** Per-vertex positions (Float32Array 3n), block ids and packed AO bytes (Uint8Array n), whatever the layout. */
+/**
+ * Per-vertex positions (Float32Array 3n), block ids and packed AO bytes (Uint8Array n), u and v
+ * (Float32Array n), whatever the layout; face ids (Uint8Array n; null for a v1 standard payload) and
+ * tiles (Uint16Array n, NO_TILE for -1; only a v2 standard payload carries them, else null: a compact
+ * vertex's tile is its block's `tiles` from /v1/blocks, slot `face_slots[face]` of /v1/textures).
+ */
 export function vertexAttributes(mesh, pass) {
   const n = pass.vertexCount;
   if (mesh.layout === "compact") {
     const c = unpackCompact(pass);
     const positions = new Float32Array(n * 3);
     for (let i = 0; i < n; i++) { positions[3 * i] = c.x[i]; positions[3 * i + 1] = c.y[i]; positions[3 * i + 2] = c.z[i]; }
-    return { positions, block: c.block, aoPacked: c.ao_packed, u: Float32Array.from(c.u), v: Float32Array.from(c.v) };
+    return { positions, block: c.block, aoPacked: c.ao_packed, u: Float32Array.from(c.u), v: Float32Array.from(c.v), face: c.face, tile: null };
   }
-  const { positions, halves } = splitStandard(pass);
+  const { positions, halves, faceTile } = splitStandard(pass);
   const block = new Uint8Array(n), aoPacked = new Uint8Array(n), u = new Float32Array(n), v = new Float32Array(n);
   for (let i = 0; i < n; i++) {
     u[i] = halfToFloat(halves[4 * i]); v[i] = halfToFloat(halves[4 * i + 1]);
     block[i] = Math.round(halfToFloat(halves[4 * i + 2]));
     aoPacked[i] = Math.round(halfToFloat(halves[4 * i + 3])); // the byte was stored as a value: cast back
   }
-  return { positions, block, aoPacked, u, v };
+  let face = null, tile = null;
+  if (faceTile) {
+    face = new Uint8Array(n);
+    tile = new Uint16Array(n);
+    for (let i = 0; i < n; i++) {
+      face[i] = halfToFloat(faceTile[2 * i]);
+      const t = halfToFloat(faceTile[2 * i + 1]);
+      tile[i] = t < 0 ? NO_TILE : t;
+    }
+  }
+  return { positions, block, aoPacked, u, v, face, tile };
 }
 
 /** AO level of corner i from a packed byte: (packed >> 2i) & 3. */
@@ -233,7 +270,7 @@ export function decodeVoxels(data, byteOffset = 0, byteLength = undefined) {
   const dv = new DataView(u8.buffer, u8.byteOffset, len);
   if (dv.getUint32(0, true) !== MAGIC.voxels) throw new DecodeError("magic", "expected b'VXWV'");
   const version = dv.getUint16(4, true);
-  if (version !== FORMAT_VERSION) throw new DecodeError("format_version", `expected ${FORMAT_VERSION}, got ${version}`);
+  if (!FORMATS.includes(version)) throw new DecodeError("format_version", `expected 1 or 2, got ${version}`);
   if (dv.getUint16(6, true) !== VOXEL_HEADER_SIZE) throw new DecodeError("header_size", `expected ${VOXEL_HEADER_SIZE}`);
   const generatorVersion = dv.getUint32(8, true);
   const coord = [dv.getInt32(12, true), dv.getInt32(16, true), dv.getInt32(20, true)];

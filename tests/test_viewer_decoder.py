@@ -1,5 +1,6 @@
-"""The viewer's JavaScript decoder (server/static/viewer/wire.js, run under node) decodes the golden
-wire files (formats v1 and v2) to exactly the values of worldgen.wire's decoders, and refuses the same corrupt payloads
+"""The viewer's JavaScript decoder (server/static/viewer/wire.js, the copy of the npm package's
+clients/js/src/wire.js: tests/test_js_client.py; run under node) decodes the golden wire files (formats
+v1 and v2) to exactly the values of worldgen.wire's decoders, and refuses the same corrupt payloads
 naming the same field. Skipped with a message when node is not installed (scripts/install-system-deps
 installs it)."""
 

@@ -1,6 +1,6 @@
 """/viewer serves the packaged static page over real HTTP: redirect keeps the query, JavaScript MIME
-types (module scripts and the module worker need them), no path escapes the folder, and the vendored
-three.js is the version viewer/package-lock.json pins."""
+types (module scripts and the module worker need them), the decoder is clients/js's, no path escapes
+the folder, and the vendored three.js is the version viewer/package-lock.json pins."""
 
 from __future__ import annotations
 
@@ -43,6 +43,9 @@ def test_viewer_redirects_and_serves_the_page(server: RunningServer) -> None:  #
         assert "javascript" in r.headers["content-type"], (name, r.headers["content-type"])
     paths = httpx.get(server.url + "/openapi.json").json()["paths"]
     assert not any(p.startswith("/viewer") for p in paths)
+    # The decoder the page runs is the JavaScript client package's, byte for byte (tests/test_js_client.py).
+    package_wire = (ROOT / "clients" / "js" / "src" / "wire.js").read_bytes()
+    assert httpx.get(f"{server.url}/viewer/wire.js").content == package_wire
 
 
 @pytest.mark.parametrize(

@@ -1,5 +1,6 @@
-// Decode wire files with the viewer's JavaScript decoder (server/static/viewer/wire.js) and print
-// JSON, so tests/test_viewer_decoder.py can compare every value with worldgen.wire's decoders.
+// Decode wire files with the viewer's JavaScript decoder (server/static/viewer/wire.js, the served copy
+// of the package clients/js/src/wire.js) and print JSON, so tests/test_viewer_decoder.py can compare
+// every value with worldgen.wire's decoders.
 //
 //   node viewer/test/decode-files.js FILE...     (.vxwm mesh, .vxwv voxels, .vxwf frames)
 //

@@ -1,9 +1,13 @@
-// Wire format v2 and v1 decoder (docs/wire-format.md; reference: worldgen/wire.py).
+// voxel-worldgen-wire: the wire format v2 and v1 decoder of voxel-worldgen (docs/wire-format.md;
+// reference: worldgen/wire.py), one ES module with no dependencies.
 //
-// Pure functions on ArrayBuffers, no DOM and no three.js: the Web Worker (decoder.js) uses it in the
-// browser and viewer/test/ runs it under node against the golden files. Like the Python reader it
-// validates everything (magic, versions, enums, reserved fields, offsets, counts, index values) and
-// throws a DecodeError naming the wrong field; it never reads out of bounds.
+// Pure functions on ArrayBuffers and typed arrays, no DOM, no three.js and no node APIs: it runs in
+// browsers, Web Workers and node alike. Like the Python reader it validates everything (magic,
+// versions, enums, reserved fields, offsets, counts, index values) and throws a DecodeError naming
+// the wrong field; it never reads out of bounds. Types: index.d.ts beside this file.
+//
+// This file is the package clients/js/ of the repository; the browser viewer serves a byte-identical
+// copy as server/static/viewer/wire.js (scripts/build-viewer copies it; a test compares the two).
 
 export const FORMAT_VERSION = 2; // the newest; FORMATS are all read
 export const FORMATS = [1, 2];

@@ -2,7 +2,9 @@
 WebGL2 through SwiftShader) against a real running server: it streams and draws terrain, drops chunks
 that leave its range when the camera moves, and its shader shows the packed AO: on real terrain, a top
 face next to an occluded corner is darker than a fully lit top face of the same block, by the amount
-the documented curve predicts, and the difference disappears with AO off. Screenshots go to
+the documented curve predicts, and the difference disappears with AO off; the block textures show
+(pixel variance inside a lit top face) and the panel's switch turns them into flat colours and back.
+Screenshots go to
 artifacts/screenshots/ (CI keeps the folder).
 
 Scenes are small (radius 1-2, 480x320): software WebGL is slow. Skipped only when /usr/bin/chromium
@@ -242,7 +244,8 @@ def sample(img: np.ndarray, page: Any, point: tuple[float, float, float]) -> np.
 def test_ao_darkens_an_occluded_corner_and_off_removes_it(browser: Any, base_url: str) -> None:
     scene = find_ao_scene(base_url)
     cam = scene.camera
-    view = {"x": cam[0], "y": cam[1], "z": cam[2], "yaw": 0, "pitch": -89.9, "radius": 1, "vradius": 1}
+    # flat colours: the pixel bytes are predictable from the block colour alone
+    view = {"x": cam[0], "y": cam[1], "z": cam[2], "yaw": 0, "pitch": -89.9, "radius": 1, "vradius": 1, "textures": 0}
     color = np.array(scene.color, float)
     results: dict[tuple[str, str, str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     runs = [("4", "compact", "culled"), ("off", "compact", "culled"), ("3", "compact", "culled"),
@@ -280,3 +283,62 @@ def test_ao_darkens_an_occluded_corner_and_off_removes_it(browser: Any, base_url
     # the standard layout (float16 UV.w cast back to int) and greedy quads draw the same pixels
     for key in (("4", "standard", "culled"), ("4", "compact", "greedy")):
         assert np.abs(results[key][0] - dark4).max() <= 2, key
+
+
+# ------------------------------------------------------------------------------------------ textures
+
+
+def patch(img: np.ndarray, page: Any, point: tuple[float, float, float], half: int = 6) -> np.ndarray:
+    """The (2 half + 1)^2 pixels around the projection of a world point, as rows of sRGB bytes."""
+    px, py, _ = page.evaluate("([x, y, z]) => window.viewerState.project(x, y, z)", list(point))
+    i, j = round(py - 0.5), round(px - 0.5)
+    assert half <= i < HEIGHT - half and half <= j < WIDTH - half, (px, py)
+    return img[i - half : i + half + 1, j - half : j + half + 1].reshape(-1, 3).astype(float)
+
+
+def render_and_shoot(page: Any, name: str) -> np.ndarray:
+    """Wait for a frame rendered after the last option change, then screenshot the canvas (panel hidden)."""
+    n = page.evaluate("window.viewerState.renders")
+    page.wait_for_function(f"window.viewerState.renders > {n}", timeout=30_000)
+    page.evaluate("document.getElementById('panel').hidden = true")
+    try:
+        return screenshot(page, name)
+    finally:
+        page.evaluate("document.getElementById('panel').hidden = false")
+
+
+def test_textures_show_and_the_panel_switches_to_flat_colours(browser: Any, base_url: str) -> None:
+    scene = find_ao_scene(base_url)  # a fully lit top face, seen from straight above
+    cam = scene.camera
+    view = {"x": cam[0], "y": cam[1], "z": cam[2], "yaw": 0, "pitch": -89.9, "radius": 1, "vradius": 1}
+    page = open_viewer(browser, base_url, **view, panel=1)
+    try:
+        assert page.evaluate("window.viewerState.tiles") >= 40
+        box = page.locator("#textures")
+        assert box.is_checked() and page.evaluate("window.viewerState.options.textures") is True  # the default
+        shots = {}
+        for name, click in (("textured", False), ("flat", True), ("textured-again", True)):
+            if click:
+                box.click()
+            want = name != "flat"
+            assert page.evaluate("window.viewerState.options.textures") is want
+            shots[name] = patch(render_and_shoot(page, f"viewer-textures-{name}"), page, scene.lit)
+        color = np.array(scene.color, float)
+        spread = {k: float(v.std(axis=0).sum()) for k, v in shots.items()}
+        print(f"textures: per-channel std summed inside a lit top face {spread}, block colour {color}")
+        # textured: the tile's pixels vary inside one face; flat: one colour (AO 1.0, no fog this close)
+        assert spread["textured"] > 6, spread
+        assert spread["flat"] < 1.0, spread
+        assert np.abs(shots["flat"].mean(axis=0) - color).max() <= 3, (shots["flat"].mean(axis=0), color)
+        assert len({tuple(p) for p in shots["textured"].astype(int).tolist()}) >= 4
+        # switching back draws the same textured pixels
+        assert np.abs(shots["textured-again"] - shots["textured"]).max() <= 1
+    finally:
+        page.close()
+    # the standard layout (face from the derivative normal) picks the same tile, the same texels
+    page = open_viewer(browser, base_url, **view, layout="standard")
+    try:
+        standard = patch(screenshot(page, "viewer-textures-standard"), page, scene.lit)
+    finally:
+        page.close()
+    assert np.abs(standard - shots["textured"]).max() <= 2

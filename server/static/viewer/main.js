@@ -1,5 +1,6 @@
 // voxel-worldgen viewer: streams chunk meshes over the WebSocket around a fly camera, decodes them in
-// a Web Worker (decoder.js) and draws them with the packed-AO shader (shader.js). docs/viewer.md.
+// a Web Worker (decoder.js) and draws them with the packed-AO shader (shader.js), textured from
+// /v1/textures.png (a 2D texture array) or in flat block colours. docs/viewer.md.
 import * as THREE from "./vendor/three.module.js";
 import { makeMaterials, AO_CURVE } from "./shader.js";
 
@@ -19,6 +20,7 @@ const cfg = {
   layout: params.get("layout") === "standard" ? "standard" : "compact",
   mesher: params.get("mesher") === "greedy" ? "greedy" : "culled",
   wireframe: params.get("wireframe") === "1",
+  textures: params.get("textures") !== "0",
   window: Math.max(1, Math.min(64, Math.round(num("window", 8)))),
   fov: num("fov", 70),
 };
@@ -38,6 +40,7 @@ const state = {
   renders: 0,
   plans: 0,
   lastPlan: null,
+  tiles: 0,              // layers of the tile texture array (0 until /v1/textures.png is loaded)
   complete: false,
   errors: [],
   options: null,
@@ -70,10 +73,57 @@ function resize() {
 const colorData = new Uint8Array(256 * 4).fill(255);
 const colorTexture = new THREE.DataTexture(colorData, 256, 1, THREE.RGBAFormat, THREE.UnsignedByteType);
 colorTexture.magFilter = colorTexture.minFilter = THREE.NearestFilter;
-const materials = makeMaterials(THREE, colorTexture, SKY);
+// Tiles: a 2D texture array, layer i = tile i of /v1/textures.png (a vertical strip of 16 x 16 tiles,
+// so its bytes are the layers one after another). A 1-layer placeholder until start() loads it.
+function makeTileTexture(data, size, layers) {
+  const t = new THREE.DataArrayTexture(data, size, size, layers);
+  t.format = THREE.RGBAFormat;
+  t.type = THREE.UnsignedByteType;
+  t.magFilter = THREE.NearestFilter;             // pixel art
+  t.minFilter = THREE.NearestMipmapLinearFilter; // mipmaps per layer: nothing bleeds between tiles
+  t.wrapS = t.wrapT = THREE.RepeatWrapping;      // greedy quads repeat the tile once per cell
+  t.generateMipmaps = layers > 1;
+  t.unpackAlignment = 1;
+  t.needsUpdate = true;
+  return t;
+}
+let tileTexture = makeTileTexture(new Uint8Array([255, 255, 255, 255]), 1, 1);
+// (block id, face) -> tile index: 256 x 6 RGBA8, r = low byte, g = high byte; 0xFFFF = no tile.
+const faceTileData = new Uint8Array(256 * 6 * 4).fill(255);
+const faceTileTexture = new THREE.DataTexture(faceTileData, 256, 6, THREE.RGBAFormat, THREE.UnsignedByteType);
+faceTileTexture.magFilter = faceTileTexture.minFilter = THREE.NearestFilter;
+const materials = makeMaterials(THREE, colorTexture, SKY, tileTexture, faceTileTexture);
+
+async function loadTextures(blocks) {
+  const info = await (await fetch("/v1/textures")).json();
+  const blob = await (await fetch(info.png || "/v1/textures.png")).blob();
+  const bitmap = await createImageBitmap(blob, { premultiplyAlpha: "none", colorSpaceConversion: "none" });
+  const size = info.tile_size, layers = Math.floor(bitmap.height / size);
+  const c = document.createElement("canvas");
+  c.width = bitmap.width;
+  c.height = bitmap.height;
+  const ctx = c.getContext("2d", { willReadFrequently: true });
+  ctx.drawImage(bitmap, 0, 0);
+  const pixels = new Uint8Array(ctx.getImageData(0, 0, size, size * layers).data.buffer);
+  for (const b of blocks) {
+    if (!b.tiles) continue;
+    info.face_slots.forEach((slot, face) => {
+      const tile = b.tiles[slot];
+      if (tile === undefined || tile === null || tile >= layers) return;
+      faceTileData.set([tile & 255, tile >> 8, 0, 255], (face * 256 + b.id) * 4);
+    });
+  }
+  faceTileTexture.needsUpdate = true;
+  tileTexture.dispose();
+  tileTexture = makeTileTexture(pixels, size, layers);
+  materials.shared.tiles.value = tileTexture;
+  state.tiles = layers;
+  dirty = true;
+}
 
 function applyOptions() {
   materials.shared.aoOn.value = cfg.ao === "off" ? 0 : 1;
+  materials.shared.textured.value = cfg.textures ? 1 : 0;
   for (const list of [materials.compact, materials.standard]) for (const m of list) m.wireframe = cfg.wireframe;
   const far = Math.max(1, cfg.radius) * CHUNK;
   materials.shared.fogNear.value = far * 0.55;
@@ -284,11 +334,13 @@ function setupPanel() {
   $("layout").value = cfg.layout;
   $("mesher").value = cfg.mesher;
   $("wireframe").checked = cfg.wireframe;
+  $("textures").checked = cfg.textures;
   $("seed").addEventListener("change", (e) => { if (e.target.value) changeSeed(e.target.value); });
   for (const id of ["ao", "layout", "mesher"]) {
     $(id).addEventListener("change", (e) => { cfg[id] = e.target.value; applyOptions(); sendPosition(); });
   }
   $("wireframe").addEventListener("change", (e) => { cfg.wireframe = e.target.checked; applyOptions(); });
+  $("textures").addEventListener("change", (e) => { cfg.textures = e.target.checked; applyOptions(); });
   setInterval(() => {
     const p = camera.position;
     $("stats").textContent = [
@@ -340,6 +392,12 @@ async function start() {
   const blocks = await (await fetch("/v1/blocks")).json();
   for (const b of blocks) colorData.set([b.color[0], b.color[1], b.color[2], 255], b.id * 4);
   colorTexture.needsUpdate = true;
+  try {
+    await loadTextures(blocks);
+  } catch (e) {
+    state.errors.push(`textures: ${e}`); // draw in flat colours
+    cfg.textures = false;
+  }
   let x = num("x", 0.5), z = num("z", 0.5), y = num("y", NaN);
   if (!Number.isFinite(y)) {
     const col = await (await fetch(`/v1/worlds/${encodeURIComponent(cfg.seed)}/columns/${Math.floor(x)}/${Math.floor(z)}`)).json();

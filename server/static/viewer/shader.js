@@ -11,15 +11,21 @@
 //   standard layout: in vec3 position; in vec4 uv = float16 (u, v, block, AO byte as a value):
 //                    uint b = uint(round(uv.w)) -- the seed devlog's half -> int cast.
 //
-// Colours are block colours from /v1/blocks in sRGB bytes, multiplied by a per-face light and the AO
-// brightness, then mixed with the fog (sky) colour by distance, all in sRGB values (no linearisation;
-// the canvas shows exactly these values). See docs/viewer.md.
+// Colours are, with textures on (the default), the texel of the face's tile from /v1/textures.png
+// (uploaded as a 2D texture array, one layer per tile: nearest magnification, mipmaps per layer,
+// REPEAT wrapping so a greedy quad's uv 0..su repeats the tile once per cell with continuous
+// derivatives), or with textures off the block colour from /v1/blocks; all sRGB bytes, multiplied by a
+// per-face light and the AO brightness, then mixed with the fog (sky) colour by distance, all in sRGB
+// values (no linearisation; the canvas shows exactly these values). The tile of (block, face) comes
+// from a 256 x 6 lookup texture (docs/textures.md). See docs/viewer.md.
 
 // Brightness of AO levels 0..3 (0 = darkest). Level 3 is fully lit. ao=3 meshes only use levels 1..3.
 export const AO_CURVE = [0.35, 0.6, 0.8, 1.0];
 // Per-face light (sRGB multiplier) by outward normal: top, bottom, east/west (x), south/north (z).
 export const FACE_LIGHT = { top: 1.0, bottom: 0.55, x: 0.7, z: 0.85 };
 export const TRANSLUCENT_ALPHA = 0.65;
+// Alpha test of the cutout pass (leaves) with textures on.
+export const ALPHA_CUTOFF = 0.5;
 
 const VERTEX_COMPACT = /* glsl */ `
 precision highp float;
@@ -36,6 +42,7 @@ out vec3 vWorld;
 flat out uint vAo;
 flat out uint vBlock;
 flat out vec3 vNormal;
+flat out uint vFace;
 const vec3 NORMALS[6] = vec3[6](vec3(1, 0, 0), vec3(-1, 0, 0), vec3(0, 1, 0), vec3(0, -1, 0), vec3(0, 0, 1), vec3(0, 0, -1));
 void main() {
   uint w0 = position.x, w1 = position.y;
@@ -44,7 +51,8 @@ void main() {
   vBlock = w1 & 255u;
   vAo = (w1 >> 8u) & 255u;
   vUv = vec2(float((w1 >> 16u) & 63u), float((w1 >> 22u) & 63u));
-  vNormal = NORMALS[min(face, 5u)];
+  vFace = min(face, 5u);
+  vNormal = NORMALS[vFace];
   vec4 world = modelMatrix * vec4(p, 1.0);
   vWorld = world.xyz;
   vec4 mv = modelViewMatrix * vec4(p, 1.0);
@@ -80,6 +88,10 @@ const FRAGMENT = /* glsl */ `
 precision highp float;
 precision highp int;
 uniform sampler2D blockColors;   // 256 x 1 RGBA8, texel i = colour of block id i (sRGB bytes)
+uniform highp sampler2DArray tiles;  // 16 x 16 x n RGBA8, layer i = tile i (sRGB bytes, straight alpha)
+uniform sampler2D faceTiles;     // 256 x 6 RGBA8, texel (block, face): tile index = r + 256 g (0xFFFF: none)
+uniform int textured;            // 1: sample the tiles, 0: flat block colours
+uniform float alphaCutoff;
 uniform int aoOn;                // 0: AO ignored (every corner lit)
 uniform vec4 aoCurve;            // brightness of AO levels 0..3
 uniform vec4 faceLight;          // top, bottom, x, z
@@ -95,6 +107,7 @@ flat in uint vAo;
 flat in uint vBlock;
 #ifdef COMPACT
 flat in vec3 vNormal;
+flat in uint vFace;
 #endif
 out vec4 fragColor;
 
@@ -129,24 +142,48 @@ void main() {
 #endif
   vec3 an = abs(n);
   float light = an.y > max(an.x, an.z) ? (n.y > 0.0 ? faceLight.x : faceLight.y) : (an.x > an.z ? faceLight.z : faceLight.w);
-  if (cutout == 1) {
+#ifdef COMPACT
+  uint face = vFace;
+#else
+  // the standard layout's face from the derivative normal: 0..5 = +X, -X, +Y, -Y, +Z, -Z
+  uint face = an.y > max(an.x, an.z) ? (n.y > 0.0 ? 2u : 3u) : (an.x > an.z ? (n.x > 0.0 ? 0u : 1u) : (n.z > 0.0 ? 4u : 5u));
+#endif
+  vec4 base = vec4(texelFetch(blockColors, ivec2(int(vBlock), 0), 0).rgb, 1.0);
+  float a = alpha;
+  bool sampled = false;
+  if (textured == 1) {
+    vec4 t = texelFetch(faceTiles, ivec2(int(vBlock), int(face)), 0);
+    int tile = int(round(t.r * 255.0)) + 256 * int(round(t.g * 255.0));
+    if (tile != 0xFFFF) {
+      // (s, t) = (u, 1 - v) per cell: REPEAT does the fract in hardware, and the unwrapped uv keeps
+      // the derivatives (mip level) continuous across cell edges, so no seam at the wrap
+      base = texture(tiles, vec3(vUv.x, 1.0 - vUv.y, float(tile)));
+      sampled = true;
+      if (cutout == 1 && base.a < alphaCutoff) discard;
+      if (cutout == 0 && alpha < 1.0) a = base.a;   // translucent pass: the tile's own alpha
+    }
+  }
+  if (cutout == 1 && !sampled) {
     vec3 cellPos = floor(vWorld - n * 0.5);
     vec2 sub = floor(fract(vUv) * 4.0);
     if (hash3(cellPos * 1.37 + vec3(sub, float(vBlock))) < 0.22) discard;
   }
-  vec3 base = texelFetch(blockColors, ivec2(int(vBlock), 0), 0).rgb;
-  vec3 color = base * light * ambientOcclusion();
+  vec3 color = base.rgb * light * ambientOcclusion();
   float fog = smoothstep(fogNear, fogFar, length(vView));
-  fragColor = vec4(mix(color, fogColor, fog), alpha);
+  fragColor = vec4(mix(color, fogColor, fog), a);
 }`;
 
 /**
  * Materials for every (layout, pass): {compact: [opaque, cutout, translucent], standard: [...]}, and
  * the shared uniforms (changing one changes every material).
  */
-export function makeMaterials(THREE, blockColorTexture, sky) {
+export function makeMaterials(THREE, blockColorTexture, sky, tileTexture, faceTileTexture) {
   const shared = {
     blockColors: { value: blockColorTexture },
+    tiles: { value: tileTexture },
+    faceTiles: { value: faceTileTexture },
+    textured: { value: 1 },
+    alphaCutoff: { value: ALPHA_CUTOFF },
     aoOn: { value: 1 },
     aoCurve: { value: new THREE.Vector4(...AO_CURVE) },
     faceLight: { value: new THREE.Vector4(FACE_LIGHT.top, FACE_LIGHT.bottom, FACE_LIGHT.x, FACE_LIGHT.z) },

@@ -102,8 +102,23 @@ def _add_map(sub: Any) -> None:
     add_map_command(sub)
 
 
+class _Version(argparse.Action):
+    """``--version``: prints the versions and exits (worldgen is imported only when asked: it is slow)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS, **kwargs: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help="print the versions and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: object, **kwargs: object) -> None:
+        from server.metrics import build_labels
+
+        package, generator, formats = build_labels()
+        print(f"worldgen {package} (generator {generator}, wire formats {formats})")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="worldgen", description="Procedural voxel world generation.")
+    parser.add_argument("--version", action=_Version)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_serve(sub)
     _add_map(sub)

@@ -11,10 +11,28 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, ProcessCollector
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-__all__ = ["Metrics", "MetricsMiddleware"]
+__all__ = ["Metrics", "MetricsMiddleware", "build_labels", "package_version"]
+
+
+def package_version() -> str:
+    """The installed voxel-worldgen distribution's version ("unknown" when run from a bare tree)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("voxel-worldgen")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def build_labels() -> tuple[str, str, str]:
+    """(package version, generator version, wire formats served, e.g. "1,2")."""
+    from worldgen.options import FORMATS
+    from worldgen.version import GENERATOR_VERSION
+
+    return package_version(), str(GENERATOR_VERSION), ",".join(str(f) for f in FORMATS)
 
 _LATENCY_BUCKETS = (0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0)
 _BUILD_BUCKETS = (0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0)
@@ -59,6 +77,15 @@ class Metrics:
         self.overloaded = Counter(
             "worldgen_overloaded", "Requests refused with 503 because the queue was full", registry=r
         )
+        # RSS, CPU seconds, open and max fds, start time of this process (process_* series)
+        ProcessCollector(registry=r)
+        self.build_info = Gauge(
+            "worldgen_build_info",
+            "Always 1; its labels say what this process serves (package, generator and wire format versions)",
+            ["package", "generator", "wire_formats"],
+            registry=r,
+        )
+        self.build_info.labels(*build_labels()).set(1)
         self._children: dict[tuple[int, tuple[str, ...]], Any] = {}
         self._requests: dict[tuple[str, str, int], Any] = {}
 

@@ -54,6 +54,19 @@ def test_serve_prints_urls_becomes_ready_and_stops() -> None:
     assert "Traceback" not in rest, rest
 
 
+def test_version_names_the_package_generator_and_wire_formats() -> None:
+    from importlib.metadata import version
+
+    from worldgen.options import FORMATS
+    from worldgen.version import GENERATOR_VERSION
+
+    out = subprocess.run(
+        [sys.executable, "-m", "server.cli", "--version"], capture_output=True, text=True, check=True
+    ).stdout
+    formats = ",".join(map(str, FORMATS))
+    assert out == f"worldgen {version('voxel-worldgen')} (generator {GENERATOR_VERSION}, wire formats {formats})\n"
+
+
 def test_help_lists_both_commands() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "server.cli", "--help"], capture_output=True, text=True, check=True

@@ -266,8 +266,18 @@ def test_metrics(server: RunningServer, client: httpx.Client) -> None:  # noqa: 
         'worldgen_bytes_served_total{encoding="identity"}',
         "worldgen_worker_restarts_total",
         "worldgen_pool_ready 1.0",
+        "process_resident_memory_bytes",
+        "process_cpu_seconds_total",
+        "process_open_fds",
     ):
         assert name in text, name
+    from importlib.metadata import version
+
+    from worldgen.version import GENERATOR_VERSION
+
+    labels = f'generator="{GENERATOR_VERSION}",package="{version("voxel-worldgen")}",wire_formats="1,2"'
+    info = f"worldgen_build_info{{{labels}}} 1.0"
+    assert info in text, [line for line in text.splitlines() if "build_info" in line]
     assert "/v1/worlds/hello" not in text  # routes are labelled by template, never by raw path
 
 

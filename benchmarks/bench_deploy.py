@@ -67,7 +67,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -92,6 +91,7 @@ if not os.environ.get("NUMBA_CACHE_DIR"):  # World.column runs numba kernels; sh
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import cclient  # noqa: E402
+from bench_server import free_port  # noqa: E402
 
 from worldgen import CHUNK_SIZE, World  # noqa: E402
 
@@ -117,12 +117,6 @@ def run_cmd(
     if check and proc.returncode != 0:
         raise RuntimeError(f"{' '.join(args)} exited {proc.returncode}:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
     return proc
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 # -- the chunk set ---------------------------------------------------------------------------------

@@ -58,8 +58,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import cclient  # noqa: E402
+from bench_server import free_port, start_server  # noqa: E402
 
-from loadtest.proxy import NGINX_CONF, RunningNginx, _free_port, start_nginx  # noqa: E402
+from loadtest.proxy import NGINX_CONF, RunningNginx, start_nginx  # noqa: E402
 
 NETNS_ENV = "BENCH_NGINX_IN_NETNS"
 HEADERS = ("Accept-Encoding: zstd",)
@@ -107,30 +108,6 @@ def nginx_accepts(status_url: str) -> int:
     return int(text.splitlines()[2].split()[0])
 
 
-def start_server(workers: int, cache_bytes: int) -> tuple[subprocess.Popen[bytes], str]:
-    port = _free_port()
-    env = {
-        **os.environ,
-        "WORLDGEN_WORKERS": str(workers),
-        "WORLDGEN_QUEUE_LIMIT": "100000",
-        "WORLDGEN_LOG_LEVEL": "warning",
-        "WORLDGEN_CACHE_BYTES": str(cache_bytes),
-    }
-    cmd = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(port)]
-    proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 180
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(url + "/readyz", timeout=2).status_code == 200:
-                return proc, url
-        except httpx.TransportError:
-            pass
-        time.sleep(0.1)
-    proc.kill()
-    raise RuntimeError("server did not become ready")
-
-
 class Measured:
     """One phase's counters: nginx's workers' and the server's CPU, connections accepted."""
 
@@ -172,7 +149,7 @@ def one_round(
     out: dict[str, Any] = {}
 
     def through_nginx(server: Server, tmp: str) -> tuple[RunningNginx, Measured]:
-        status_port = _free_port()
+        status_port = free_port()
         extra = (f"keepalive_requests 100000000;\n"
                  f"server {{ listen 127.0.0.1:{status_port}; location / {{ stub_status; }} }}")
         nginx = start_nginx(server[1].removeprefix("http://"), Path(tmp), OVERRIDES, conf=conf, http_extra=extra)

@@ -183,14 +183,15 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def start_server(workers: int) -> tuple[subprocess.Popen[bytes], str]:
+def start_server(workers: int, cache_bytes: int = 1024 * 1024 * 1024) -> tuple[subprocess.Popen[bytes], str]:
+    """A ``worldgen serve`` on a free loopback port, ready (its /readyz 200): (process, base URL)."""
     port = free_port()
     env = {
         **os.environ,
         "WORLDGEN_WORKERS": str(workers),
         "WORLDGEN_QUEUE_LIMIT": "100000",
         "WORLDGEN_LOG_LEVEL": "warning",
-        "WORLDGEN_CACHE_BYTES": str(1024 * 1024 * 1024),
+        "WORLDGEN_CACHE_BYTES": str(cache_bytes),
         "WORLDGEN_MAX_RADIUS": "8",
     }
     cmd = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(port)]

@@ -13,7 +13,7 @@ import hashlib
 
 from server.codings import Encoding
 
-__all__ = ["CODING_BYTES", "HEADER_BYTES", "MAGIC", "TAG_BYTES", "derive_mac_key", "seal", "tag", "tagged"]
+__all__ = ["CODING_BYTES", "HEADER_BYTES", "MAGIC", "TAG_BYTES", "derive_mac_key", "kept", "seal", "tag", "tagged"]
 
 MAGIC = b"wgm2"
 TAG_BYTES = 32
@@ -21,6 +21,13 @@ CODING_BYTES: dict[Encoding, bytes] = {"identity": b"i", "zstd": b"z"}
 """The codings a value may hold, by their byte in the value."""
 HEADER_BYTES = len(MAGIC) + TAG_BYTES + 1
 _PERSON = b"worldgen-cache"  # BLAKE2b personalisation: these tags are for nothing else
+
+
+def kept(data: bytes, zstd: bytes | None) -> tuple[bytes, bytes]:
+    """(coding byte, body) of what Redis keeps of a body: its zstd variant when there is one (not
+    ``b""``: zstd would not be smaller), else its identity bytes. The worker that tags a body and
+    the cache that stores it both ask this, so the tag is always over what is stored."""
+    return (CODING_BYTES["zstd"], zstd) if zstd else (CODING_BYTES["identity"], data)
 
 
 def derive_mac_key(secret: bytes | str) -> bytes:

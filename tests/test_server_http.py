@@ -251,7 +251,8 @@ def test_single_flight_over_http(server: RunningServer) -> None:  # noqa: F811
 
 
 def test_metrics(server: RunningServer, client: httpx.Client) -> None:  # noqa: F811
-    client.get(mesh_url(server, COORDS[0]), headers=IDENTITY)
+    for _ in range(2):  # a miss (or a hit, if another test asked first), then a hit
+        client.get(mesh_url(server, COORDS[0]), headers=IDENTITY)
     text = client.get(f"{server.url}/metrics").text
     route = "/v1/worlds/{seed}/chunks/{cx}/{cy}/{cz}/mesh"
     count = "worldgen_http_request_duration_seconds_count"

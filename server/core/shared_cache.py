@@ -70,7 +70,7 @@ from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
 from server.codings import Variants
 from server.core.resp import Arg, RedisError, RespClient
-from server.seal import CODING_BYTES, HEADER_BYTES, MAGIC, derive_mac_key, seal, tag, tagged
+from server.seal import CODING_BYTES, HEADER_BYTES, MAGIC, derive_mac_key, kept, seal, tag, tagged
 
 __all__ = ["BreakerState", "CircuitBreaker", "SharedCache", "SharedCacheMetrics", "derive_mac_key", "tagged"]
 
@@ -404,7 +404,7 @@ class SharedCache:
         key = self.key(etag)
         if key in self._stores or key in self._writing:
             return None
-        coding, payload = (_ZSTD, zstd) if zstd else (_IDENTITY, data)
+        coding, payload = kept(data, zstd)
         if self._queued_bytes + len(payload) > self.max_queued_bytes:
             self.metrics.dropped.inc()
             return None

@@ -216,9 +216,8 @@ def _compressed(
         timings.append(("compress", time.perf_counter() - t0))
     tag = b""
     if sealing is not None:
-        zstd = dict(variants).get("zstd")
-        coding, kept = (seal.CODING_BYTES["zstd"], zstd) if zstd else (seal.CODING_BYTES["identity"], data)
-        tag = seal.tag(sealing[0], sealing[1], coding, kept)
+        coding, body = seal.kept(data, dict(variants).get("zstd"))
+        tag = seal.tag(sealing[0], sealing[1], coding, body)
     return variants, tag, tuple(timings)
 
 
